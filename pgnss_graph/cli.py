@@ -1,0 +1,141 @@
+"""The ``pgnss`` command line: a thin layer over library functions.
+
+Heavy modules are imported inside the commands so that ``pgnss spp`` never loads GTSAM or
+Open3D. Every :class:`~pgnss_graph.errors.PgnssError` becomes a one-line message on stderr and
+exit code 1; an unexpected exception keeps its traceback (that is a bug to report).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from . import __version__
+from .errors import PgnssError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Perception-aided GNSS positioning in urban canyons.")
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"pgnss_graph {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", callback=_version_callback,
+                                       is_eager=True, help="Print the version and exit."),
+          verbose: bool = typer.Option(False, "--verbose", "-v", help="Log more detail.")) -> None:
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
+                        format="%(levelname)s: %(message)s", stream=sys.stderr)
+
+
+@app.command()
+def spp(
+    obs: Path = typer.Argument(..., help="Rover RINEX observation file (2.10-3.05)."),
+    nav: list[Path] = typer.Argument(..., help="RINEX navigation file(s); several are merged."),
+    base: Optional[Path] = typer.Option(None, "--base", help="Base RINEX observation file (DGNSS)."),
+    base_pos: Optional[str] = typer.Option(None, "--base-pos", help="Base ECEF position X,Y,Z (m); "
+                                           "default: the base header's APPROX POSITION XYZ."),
+    systems: str = typer.Option("G,E,C,J", "--systems", help="Constellations, e.g. G,C."),
+    method: str = typer.Option("", "--method", help="ls, wls or dgnss (default: dgnss with --base, "
+                               "else wls)."),
+    elev_mask: Optional[float] = typer.Option(None, "--elev-mask", help="Elevation mask, degrees "
+                                              "(default 15)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Solution CSV (default: "
+                                       "<obs name>_<method>.csv in the current folder)."),
+    pos: Optional[Path] = typer.Option(None, "--pos", help="Also write an RTKLIB-style .pos file."),
+    truth: Optional[str] = typer.Option(None, "--truth", help="Ground truth to evaluate against "
+                                        "(file or lat,lon,h)."),
+) -> None:
+    """Single-point (LS/WLS) or code-differential (DGNSS) positions for every rover epoch."""
+    from .gnss.pipeline import parse_systems, parse_xyz, snapshot_from_files
+    from .io.solution_files import write_pos, write_solution_csv
+
+    t0 = time.perf_counter()
+    m = method or ("dgnss" if base else "wls")
+    if m not in ("ls", "wls", "dgnss"):
+        raise PgnssError(f"--method must be ls, wls or dgnss, not {m!r}")
+    bpos = parse_xyz(base_pos) if base_pos else None
+    run = snapshot_from_files(obs, nav, method=m, systems=parse_systems(systems),
+                              elev_mask_deg=elev_mask, base_obs_path=base, base_pos_ecef_m=bpos)
+    sol = run.solution
+    out = out or Path(f"{obs.stem}_{m}.csv")
+    write_solution_csv(out, sol.week, sol.tow_s, sol.status, sol.pos_ecef_m, sol.n_sat, sol.hdop)
+    written = [str(out)]
+    if pos:
+        inputs = [str(obs)] + [str(n) for n in nav] + ([str(base)] if base else [])
+        write_pos(pos, sol.week, sol.tow_s, sol.status, sol.pos_ecef_m, sol.n_sat, sol.cov_ecef_m2,
+                  inputs, {"dgnss": "dgps"}.get(m, "single"))
+        written.append(str(pos))
+    n_un = int((~sol.available).sum())
+    typer.echo(f"{m}: {sol.n_epochs} epochs, {sol.n_epochs - n_un} with a solution "
+               f"({100 * sol.availability:.1f} %), systems {''.join(sol.clock_systems)}, "
+               f"{time.perf_counter() - t0:.2f} s")
+    if n_un:
+        reasons: dict[str, int] = {}
+        for r in sol.reason[~sol.available]:
+            key = r.split(" (")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+        for r, c in sorted(reasons.items(), key=lambda kv: -kv[1]):
+            typer.echo(f"  unavailable: {c} x {r}")
+    typer.echo("wrote " + ", ".join(written))
+    if truth:
+        from .evaluation.metrics import evaluate
+        from .evaluation.report_text import stats_table
+        from .evaluation.trajectory_io import Trajectory, read_trajectory
+        est = Trajectory(sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m, sol.available)
+        typer.echo(stats_table({m: evaluate(est, read_trajectory(truth))}))
+
+
+@app.command("eval")
+def eval_cmd(
+    estimate: Path = typer.Argument(..., help="Solution CSV, RTKLIB .pos, or TUM file."),
+    truth: str = typer.Argument(..., help="Ground truth: CSV (TST, truth.csv, solution CSV), "
+                                ".pos, TUM, a file with one point, or lat,lon,h / x,y,z."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Write the statistics as JSON."),
+    enu_origin: Optional[str] = typer.Option(None, "--enu-origin", help="lat,lon,h of the ENU "
+                                             "origin of TUM files."),
+    max_dt: Optional[float] = typer.Option(None, "--max-dt", help="Largest time difference (s) "
+                                           "between an estimate and a truth epoch."),
+) -> None:
+    """Errors of an estimate against ground truth: mean/std/RMS/median/95th/max, availability."""
+    from .evaluation.metrics import evaluate
+    from .evaluation.report_text import stats_table
+    from .evaluation.trajectory_io import read_trajectory, static_point
+
+    origin = static_point(enu_origin).pos_ecef_m[0] if enu_origin else None
+    est = read_trajectory(estimate, enu_origin_ecef_m=origin)
+    tr = read_trajectory(truth, enu_origin_ecef_m=origin)
+    stats = evaluate(est, tr, max_dt_s=max_dt)
+    if stats.n_epochs == 0:
+        raise PgnssError(f"{estimate} and {truth} share no epoch: check the time spans")
+    typer.echo(stats_table({estimate.stem: stats}))
+    if out:
+        from .io.solution_files import atomic_write
+        with atomic_write(out) as f:
+            json.dump({"estimate": str(estimate), "truth": str(truth), **stats.as_dict()}, f, indent=2)
+        typer.echo(f"wrote {out}")
+
+
+def main() -> None:
+    """Console-script entry point: clean messages and exit codes for expected errors."""
+    try:
+        app()
+    except PgnssError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

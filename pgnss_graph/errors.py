@@ -1,0 +1,49 @@
+"""Exception hierarchy. The CLI turns each into a one-line message and exit code 1.
+
+Every error that comes from bad input names the file (and line, where there is one) so a
+user can find and fix the problem without reading a traceback.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class PgnssError(Exception):
+    """Base class of every error pgnss_graph raises on purpose."""
+
+    exit_code = 1
+
+
+class InputFileError(PgnssError):
+    """A file that is missing, unreadable or malformed.
+
+    Parameters
+    ----------
+    path : file concerned
+    message : what is wrong
+    line : 1-based line number where the problem was found, if known
+    """
+
+    def __init__(self, path: str | Path, message: str, line: int | None = None) -> None:
+        self.path = Path(path)
+        self.line = line
+        self.message = message
+        where = f"{self.path}:{line}" if line is not None else f"{self.path}"
+        super().__init__(f"{where}: {message}")
+
+
+class RinexError(InputFileError):
+    """A RINEX file that cannot be read (unknown version, garbled or truncated record)."""
+
+
+class NavigationCoverageError(PgnssError):
+    """Navigation data that do not cover the observation span."""
+
+
+class ConfigError(PgnssError):
+    """A configuration that is invalid (unknown key, wrong type, impossible value)."""
+
+
+class SolverError(PgnssError):
+    """An estimator that cannot produce any solution (for example no epoch has a fix)."""

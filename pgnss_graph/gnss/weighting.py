@@ -1,0 +1,39 @@
+"""Pseudorange variance models.
+
+Herrera et al. (2016, "goGPS: open-source MATLAB software", GPS Solutions 20) elevation and C/N0
+weighting, the scheme Wen et al. use for WLS. With satellite elevation theta and C/N0 S (dB-Hz):
+
+    q(theta, S) = 1 / sin^2(theta) * ( 10^(-(S - T)/a) * ((A / 10^(-(F - T)/a) - 1) * (S - T)/(F - T) + 1) )
+                                                             for S < T
+    q(theta, S) = 1                                          for S >= T
+
+with T = 50 dB-Hz (threshold), F = 10 dB-Hz, A = 30, a = 30 (goGPS defaults). q is a variance
+factor (1 = best); the pseudorange variance is sigma0^2 * q. Where C/N0 is missing, the
+elevation term alone is used (S is taken as F + (T - F)/2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+HERRERA_T_DBHZ = 50.0
+HERRERA_F_DBHZ = 10.0
+HERRERA_A = 30.0
+HERRERA_SMALL_A = 30.0
+
+
+def herrera_variance_factor(el_rad: np.ndarray, cn0_dbhz: np.ndarray) -> np.ndarray:
+    """Variance factor q (dimensionless, >= 1 at high C/N0) of Herrera et al. Shapes (n,)."""
+    el = np.maximum(np.asarray(el_rad, float), np.deg2rad(1.0))
+    s = np.asarray(cn0_dbhz, float)
+    s = np.where(np.isfinite(s), s, 0.5 * (HERRERA_T_DBHZ + HERRERA_F_DBHZ))
+    t, f, big_a, a = HERRERA_T_DBHZ, HERRERA_F_DBHZ, HERRERA_A, HERRERA_SMALL_A
+    snr = 10.0 ** (-(s - t) / a) * ((big_a / 10.0 ** (-(f - t) / a) - 1.0) * (s - t) / (f - t) + 1.0)
+    q = snr / np.sin(el) ** 2
+    return np.where(s >= t, 1.0, q)
+
+
+def elevation_variance_factor(el_rad: np.ndarray) -> np.ndarray:
+    """1 / sin^2(el): the elevation-only model."""
+    el = np.maximum(np.asarray(el_rad, float), np.deg2rad(1.0))
+    return 1.0 / np.sin(el) ** 2

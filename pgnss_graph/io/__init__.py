@@ -1,0 +1,1 @@
+"""File writers shared by commands (solution CSV, .pos)."""

@@ -1,0 +1,86 @@
+"""Error statistics on constructed trajectories with known errors."""
+
+import numpy as np
+import pytest
+
+from pgnss_graph.evaluation.metrics import evaluate, match
+from pgnss_graph.evaluation.trajectory_io import Trajectory, read_trajectory, static_point
+from pgnss_graph.errors import InputFileError
+from pgnss_graph.frames import EnuFrame, geodetic_to_ecef
+
+ORIGIN = geodetic_to_ecef(np.deg2rad(22.3), np.deg2rad(114.2), 5.0)
+FRAME = EnuFrame.at(ORIGIN)
+
+
+def _truth(n=100):
+    t = 1.2e9 + np.arange(n, dtype=float)
+    enu = np.stack([10.0 * np.arange(n), np.zeros(n), np.zeros(n)], axis=1)  # 10 m/s east
+    return Trajectory(t, FRAME.to_ecef(enu), np.ones(n, bool))
+
+
+def test_known_offsets_give_known_statistics():
+    tr = _truth()
+    enu_err = np.zeros((100, 3))
+    enu_err[:, 0] = 3.0
+    enu_err[:, 1] = 4.0  # horizontal 5 m
+    enu_err[:, 2] = np.where(np.arange(100) % 2 == 0, 2.0, -2.0)
+    enu = FRAME.to_enu(tr.pos_ecef_m) + enu_err
+    est = Trajectory(tr.t_gps_s.copy(), FRAME.to_ecef(enu), np.ones(100, bool))
+    s = evaluate(est, tr)
+    assert s.h_mean_m == pytest.approx(5.0, abs=1e-3) and s.h_std_m == pytest.approx(0.0, abs=1e-3)
+    assert s.v_rms_m == pytest.approx(2.0, abs=1e-3) and s.availability == 1.0 and s.n_epochs == 100
+
+
+def test_missing_and_unavailable_epochs_count_against_availability():
+    tr = _truth()
+    keep = np.arange(100) % 4 != 1  # drop a quarter of the rows (as .pos files do)
+    avail = np.ones(keep.sum(), bool)
+    avail[:5] = False  # and 5 present but unavailable
+    est = Trajectory(tr.t_gps_s[keep], tr.pos_ecef_m[keep], avail)
+    s = evaluate(est, tr)
+    assert s.n_epochs == 100 and s.n_available == 75 - 5
+    assert s.availability == pytest.approx(0.70)
+
+
+def test_truth_is_interpolated_to_the_estimate_time():
+    tr = _truth()
+    # Estimate tagged 3 ms early (receiver clock offset tags), positioned where the truth
+    # trajectory is at that instant: the error must be ~0, not 3 cm.
+    t = tr.t_gps_s - 0.003
+    enu = FRAME.to_enu(tr.pos_ecef_m) - np.array([0.03, 0.0, 0.0])
+    s = evaluate(Trajectory(t, FRAME.to_ecef(enu), np.ones(100, bool)), tr)
+    assert s.h_max_m < 1e-4
+
+
+def test_static_point_forms():
+    a = static_point("35.134707705,136.977577939,104.853")
+    b = static_point(",".join(str(v) for v in a.pos_ecef_m[0]))
+    assert np.allclose(a.pos_ecef_m, b.pos_ecef_m)
+    est = Trajectory(np.arange(3.0), np.repeat(a.pos_ecef_m, 3, axis=0), np.array([1, 1, 0], bool))
+    m = match(est, a)
+    assert m.available.tolist() == [True, True, False] and np.nanmax(m.horizontal_m) < 1e-6
+    with pytest.raises(InputFileError):
+        static_point("1,2")
+
+
+def test_readers_detect_formats(tmp_path):
+    csv = tmp_path / "gt.csv"
+    csv.write_text("2051,46701,22.30115538,114.17900033,6.59589290\n2051,46702,22.30115530,114.17900034,6.585\n")
+    tr = read_trajectory(csv)
+    assert len(tr) == 2 and tr.t_gps_s[0] == 2051 * 604800 + 46701
+    sol = tmp_path / "sol.csv"
+    sol.write_text("gps_week,tow_s,status,x_m,y_m,z_m,lat_deg,lon_deg,height_m,n_sat,hdop\n"
+                   "2051,1.0,fix,-2419215.0,5385498.0,2405403.0,,,,8,1.0\n"
+                   "2051,2.0,unavailable,,,,,,,0,\n")
+    tr = read_trajectory(sol)
+    assert tr.available.tolist() == [True, False]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b,c\n1,2,3\n")
+    with pytest.raises(InputFileError, match="no GPS week"):
+        read_trajectory(bad)
+    tum = tmp_path / "t.tum"
+    tum.write_text("1.0 1 2 3 0 0 0 1\n")
+    with pytest.raises(InputFileError, match="ENU origin"):
+        read_trajectory(tum)
+    tr = read_trajectory(tum, enu_origin_ecef_m=ORIGIN)
+    assert np.allclose(FRAME.to_enu(tr.pos_ecef_m), [[1, 2, 3]])

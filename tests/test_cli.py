@@ -1,0 +1,72 @@
+"""The command line as a user runs it: outputs, messages and exit codes."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pgnss_graph.evaluation.trajectory_io import read_trajectory
+from tests.conftest import data_path
+
+
+def pgnss(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "pgnss_graph", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_version():
+    r = pgnss("--version")
+    assert r.returncode == 0 and r.stdout.startswith("pgnss_graph ")
+
+
+@pytest.mark.realdata
+def test_spp_writes_csv_and_pos_and_evaluates(tmp_path):
+    d = data_path("gsi-static-2005")
+    out, pos = tmp_path / "sol.csv", tmp_path / "sol.pos"
+    r = pgnss("spp", d / "07590920.05o", d / "07590920.05n", "--systems", "G", "--out", out,
+              "--pos", pos, "--truth", "-3976219.5082,3382372.5671,3652512.9849")
+    assert r.returncode == 0, r.stderr
+    assert "120 epochs, 120 with a solution" in r.stdout and "H mean" in r.stdout
+    lines = out.read_text().splitlines()
+    assert lines[0] == "gps_week,tow_s,status,x_m,y_m,z_m,lat_deg,lon_deg,height_m,n_sat,hdop"
+    assert len(lines) == 121 and all(",fix," in ln for ln in lines[1:])
+    a, b = read_trajectory(out), read_trajectory(pos)
+    assert np.allclose(a.pos_ecef_m, b.pos_ecef_m, atol=1e-3)
+    r = pgnss("eval", out, "35.16117,139.61345,0", "--out", tmp_path / "e.json")
+    assert r.returncode == 0 and (tmp_path / "e.json").exists()
+
+
+@pytest.mark.realdata
+def test_dgnss_command(tmp_path):
+    d = data_path("gsi-static-2005")
+    r = pgnss("spp", d / "07590920.05o", d / "07590920.05n", "--base", d / "30400920.05o",
+              "--out", tmp_path / "dg.csv")
+    assert r.returncode == 0, r.stderr
+    assert "dgnss: 120 epochs" in r.stdout
+    assert ",dgnss," in (tmp_path / "dg.csv").read_text()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["spp", "missing.obs", "missing.nav"], "missing.obs: file not found"),
+    (["spp", "{obs}", "{obs}"], "not a navigation file"),
+    (["spp", "{obs}", "{nav}", "--method", "kalman"], "--method must be ls, wls or dgnss"),
+    (["spp", "{obs}", "{nav}", "--systems", "X"], "unknown system letter"),
+    (["spp", "{obs}", "{nav}", "--method", "dgnss"], "needs --base"),
+    (["spp", "{obs}", "{nav}", "--base", "{obs}", "--base-pos", "1,2"], "not an ECEF position"),
+])
+def test_bad_input_gives_one_line_and_exit_code_1(tmp_path, args, message):
+    d = data_path("gsi-static-2005")
+    subs = {"{obs}": str(d / "07590920.05o"), "{nav}": str(d / "07590920.05n")}
+    r = pgnss(*[subs.get(a, a) for a in args], cwd=tmp_path)
+    assert r.returncode == 1
+    assert message in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.realdata
+def test_nav_that_does_not_cover_the_observations(tmp_path):
+    obs = data_path("gsi-static-2005", "07590920.05o")
+    nav = data_path("japan-static-2024", "base.nav")
+    r = pgnss("spp", obs, nav, "--out", tmp_path / "x.csv")
+    assert r.returncode == 1 and "no observation can be used" in r.stderr
+    assert not (tmp_path / "x.csv").exists()
