@@ -125,6 +125,48 @@ def eval_cmd(
         typer.echo(f"wrote {out}")
 
 
+@app.command()
+def simulate(
+    scenario: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the built-in "
+                                              "urban canyon, configs/urban_canyon.yaml)."),
+    out: Path = typer.Option(..., "--out", help="Output folder (must not exist or be empty)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+) -> None:
+    """Simulate a scenario and write its data set (RINEX, ROS2 bag, GeoJSON, truth)."""
+    from .sim.scenario import load_scenario
+    from .sim.simulate import simulate as run_simulation
+
+    sc = load_scenario(scenario)
+    summary = _with_progress(lambda cb: run_simulation(sc, out, cb), quiet,
+                             {"world": "building the world", "gnss": "GNSS signals",
+                              "lidar": "LiDAR + IMU"})
+    typer.echo(f"{sc.name}: {summary.duration_s:.0f} s, {summary.distance_m:.0f} m driven, "
+               f"{summary.n_gnss_epochs} GNSS epochs, {summary.n_lidar_frames} LiDAR frames "
+               f"(min {summary.min_points_per_frame} points), NLOS {100 * summary.nlos_share:.0f} % "
+               f"of tracked signals, {summary.runtime_s:.0f} s")
+    typer.echo(f"wrote {summary.out_dir}")
+
+
+def _with_progress(work, quiet: bool, stages: dict[str, str]):
+    """Run ``work(callback)`` with one rich progress bar per stage."""
+    if quiet or not sys.stderr.isatty():
+        return work(lambda stage, frac: None)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("{task.description:<20}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                  TimeElapsedColumn(), transient=True) as prog:
+        tasks: dict[str, int] = {}
+
+        def cb(stage: str, frac: float) -> None:
+            if stage not in tasks:
+                for t in tasks.values():
+                    prog.update(t, completed=100)
+                tasks[stage] = prog.add_task(stages.get(stage, stage), total=100)
+            prog.update(tasks[stage], completed=100 * frac)
+
+        return work(cb)
+
+
 def main() -> None:
     """Console-script entry point: clean messages and exit codes for expected errors."""
     try:

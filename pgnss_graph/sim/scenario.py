@@ -1,0 +1,281 @@
+"""Scenario configuration of the urban-canyon simulator (pydantic models, YAML files).
+
+Every field has a unit in its name; unknown keys are errors (``extra="forbid"``), so a typo in a
+scenario file is reported instead of silently ignored. ``load_scenario`` turns validation errors
+into one :class:`~pgnss_graph.errors.ConfigError` naming the file and the offending keys.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..errors import ConfigError
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=False, validate_assignment=True)
+
+
+class Origin(_Model):
+    """ENU origin of the scenario (ground level at the start of the street grid)."""
+
+    lat_deg: float = Field(22.2988, ge=-85, le=85)
+    lon_deg: float = Field(114.1722, ge=-180, le=180)
+    height_m: float = Field(5.0, ge=-500, le=9000)
+
+
+class CityLayout(str, Enum):
+    GRID = "grid"
+    GEOJSON = "geojson"
+    OPEN = "open"
+
+
+class City(_Model):
+    """The true world the signals and beams meet.
+
+    ``layout``: 'grid' generates a street grid; 'geojson' reads footprints (with ``height_m``) from
+    ``footprints_file``; 'open' puts no buildings near the road (open-sky test case).
+    """
+
+    layout: CityLayout = CityLayout.GRID
+    footprints_file: Optional[Path] = None
+    n_blocks_east: int = Field(5, ge=1, le=30)
+    n_blocks_north: int = Field(4, ge=1, le=30)
+    block_size_m: tuple[float, float] = (70.0, 110.0)
+    street_width_m: tuple[float, float] = (15.0, 30.0)
+    height_median_m: float = Field(70.0, gt=0)
+    height_sigma_log: float = Field(0.55, ge=0)
+    height_range_m: tuple[float, float] = (20.0, 200.0)
+    buildings_per_block: tuple[int, int] = (2, 5)
+    podium_height_m: tuple[float, float] = (12.0, 25.0)
+    tower_setback_m: tuple[float, float] = (1.0, 5.0)
+    facade_details_per_100m2: float = Field(0.35, ge=0)
+    pilaster_spacing_m: tuple[float, float] = (3.0, 8.0)
+    band_probability: float = Field(0.7, ge=0, le=1)
+    band_max_height_m: float = Field(30.0, gt=0)
+    ground_roughness_m: float = Field(0.03, ge=0, description="std of road-surface bumps")
+    ground_grid_m: float = Field(1.0, gt=0)
+    trees_per_100m: float = Field(2.0, ge=0)
+    street_furniture_per_100m: float = Field(3.0, ge=0)
+    parked_cars_per_100m: float = Field(3.0, ge=0)
+    open_clearance_m: float = Field(250.0, gt=0, description="'open' layout: nearest building")
+
+    @field_validator("height_range_m", "block_size_m", "street_width_m", "podium_height_m",
+                     "tower_setback_m")
+    @classmethod
+    def _positive_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if v[0] <= 0 or v[1] < v[0]:
+            raise ValueError(f"must be a range (low, high) with 0 < low <= high, got {v}")
+        return v
+
+
+class MapErrors(_Model):
+    """How the map a user has (``city.geojson``) differs from the true world (OSM-grade)."""
+
+    position_sigma_m: float = Field(1.0, ge=0)
+    rotation_sigma_deg: float = Field(1.0, ge=0)
+    height_sigma_m: float = Field(3.0, ge=0)
+    height_scale_sigma: float = Field(0.05, ge=0)
+    merge_probability: float = Field(0.25, ge=0, le=1)
+    drop_probability: float = Field(0.03, ge=0, le=1)
+
+
+class Vehicle(_Model):
+    """The rover: a closed loop through the grid at urban speeds."""
+
+    loop_blocks: tuple[int, int] = (3, 2)
+    loop_start_block: tuple[int, int] = (1, 1)
+    laps: int = Field(1, ge=1)
+    lane_offset_left_m: float = Field(3.0, description="lane centre left of the street centre "
+                                      "line (Hong Kong drives on the left)")
+    waypoints_enu_m: Optional[list[tuple[float, float]]] = Field(
+        None, description="closed loop through these ENU points instead of around grid blocks")
+    corner_radius_m: float = Field(7.0, gt=0)
+    max_speed_m_s: float = Field(11.0, gt=0, le=40)
+    turn_speed_m_s: float = Field(4.5, gt=0)
+    accel_m_s2: float = Field(1.5, gt=0)
+    decel_m_s2: float = Field(2.0, gt=0)
+    stop_probability: float = Field(0.4, ge=0, le=1)
+    stop_duration_s: tuple[float, float] = (5.0, 15.0)
+    start_wait_s: float = Field(5.0, ge=0, description="static start (filters initialise)")
+    duration_s: Optional[float] = Field(None, gt=0, description="stop after this time")
+    body_height_m: float = Field(0.5, ge=0)
+    pitch_per_accel_deg_per_m_s2: float = Field(0.4, ge=0, description="squat / dive")
+    roll_per_lat_accel_deg_per_m_s2: float = Field(0.5, ge=0, description="lean in turns")
+    body_oscillation_deg: float = Field(0.3, ge=0, description="road-excited pitch/roll")
+    body_oscillation_hz: float = Field(1.3, gt=0)
+
+
+class Extrinsics(_Model):
+    """Sensor placements in the body frame (x forward, y left, z up), metres / degrees."""
+
+    antenna_lever_arm_m: tuple[float, float, float] = (-0.3, 0.0, 1.45)
+    lidar_translation_m: tuple[float, float, float] = (0.0, 0.0, 1.35)
+    lidar_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    imu_translation_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class Traffic(_Model):
+    """Moving vehicles; double-decker buses occlude walls for the LiDAR and signals for GNSS."""
+
+    n_buses: int = Field(8, ge=0)
+    n_cars: int = Field(12, ge=0)
+    bus_size_m: tuple[float, float, float] = (11.0, 2.5, 4.4)
+    car_size_m: tuple[float, float, float] = (4.5, 1.8, 1.5)
+    speed_m_s: tuple[float, float] = (3.0, 9.0)
+
+
+class ClockModel(_Model):
+    bias_s: float = 1.0e-4
+    drift_s_s: float = 5.0e-8
+    drift_random_walk_s_s_per_sqrt_s: float = 1.0e-10
+
+
+class Gnss(_Model):
+    """Signals: constellations, propagation, receiver."""
+
+    start_gps_week: int = Field(2300, ge=1000)
+    start_tow_s: float = Field(200000.0, ge=0, lt=604800)
+    rate_hz: float = Field(1.0, gt=0, le=20)
+    systems: str = "GC"
+    elev_mask_deg: float = Field(5.0, ge=0, lt=90)
+    cn0_zenith_dbhz: float = Field(47.0, gt=0)
+    cn0_horizon_drop_db: float = Field(12.0, ge=0)
+    cn0_noise_db: float = Field(1.5, ge=0)
+    tracking_threshold_dbhz: float = Field(23.0, ge=0)
+    reflection_loss_db: tuple[float, float] = (6.0, 12.0)
+    diffuse_share: float = Field(0.35, ge=0, le=1, description="blocked, no specular path: share "
+                                 "still tracked through a diffuse path")
+    diffuse_loss_db: tuple[float, float] = (10.0, 16.0)
+    diffuse_excess_mean_m: float = Field(25.0, gt=0)
+    foliage_loss_db: float = Field(6.0, ge=0)
+    code_sigma_at_45dbhz_m: float = Field(0.4, gt=0)
+    phase_sigma_cyc: float = Field(0.01, ge=0)
+    doppler_sigma_hz: float = Field(0.1, ge=0)
+    multipath_amplitude: float = Field(0.35, ge=0, le=1)
+    multipath_max_m: float = Field(15.0, ge=0)
+    iono_scale_error_sigma: float = Field(0.25, ge=0, description="truth = broadcast x (1 + e)")
+    tropo_scale_error_sigma: float = Field(0.03, ge=0)
+    sisre_sigma_m: float = Field(0.6, ge=0)
+    max_reflection_distance_m: float = Field(150.0, gt=0)
+    rover_clock: ClockModel = ClockModel()
+    base_clock: ClockModel = ClockModel(bias_s=-3.0e-4, drift_s_s=-2.0e-8)
+    base_offset_enu_m: tuple[float, float, float] = (2500.0, 1800.0, 80.0)
+    base_code_sigma_m: float = Field(0.25, gt=0)
+
+    @field_validator("systems")
+    @classmethod
+    def _systems(cls, v: str) -> str:
+        v = v.upper().replace(",", "")
+        if not v or set(v) - set("GC"):
+            raise ValueError("the simulator makes GPS (G) and BeiDou (C) signals: use e.g. 'GC'")
+        return v
+
+
+class Lidar(_Model):
+    """A 32-beam spinning LiDAR (HDL-32E-like)."""
+
+    rate_hz: float = Field(10.0, gt=0, le=40)
+    n_beams: int = Field(32, ge=1, le=128)
+    vertical_fov_deg: tuple[float, float] = (-30.0, 10.0)
+    columns: int = Field(1024, ge=16)
+    max_range_m: float = Field(100.0, gt=0)
+    min_range_m: float = Field(1.0, ge=0)
+    range_sigma_m: float = Field(0.02, ge=0)
+    storey_m: float = Field(3.3, gt=0, description="facade window grid: floor height")
+    bay_m: float = Field(1.8, gt=0, description="facade window grid: window bay width")
+    enabled: bool = True
+
+
+class ImuGrade(str, Enum):
+    CONSUMER = "consumer"
+    AUTOMOTIVE = "automotive"
+    TACTICAL = "tactical"
+
+
+class Imu(_Model):
+    rate_hz: float = Field(100.0, gt=0, le=2000)
+    grade: ImuGrade = ImuGrade.AUTOMOTIVE
+    enabled: bool = True
+
+
+class Scenario(_Model):
+    """A complete simulated data set."""
+
+    name: str = "urban_canyon"
+    seed: int = 7
+    origin: Origin = Origin()
+    city: City = City()
+    map_errors: MapErrors = MapErrors()
+    vehicle: Vehicle = Vehicle()
+    extrinsics: Extrinsics = Extrinsics()
+    traffic: Traffic = Traffic()
+    gnss: Gnss = Gnss()
+    lidar: Lidar = Lidar()
+    imu: Imu = Imu()
+
+    @model_validator(mode="after")
+    def _loop_inside_grid(self) -> "Scenario":
+        if self.city.layout == CityLayout.GRID:
+            bx, by = self.vehicle.loop_start_block
+            lx, ly = self.vehicle.loop_blocks
+            if bx < 0 or by < 0 or bx + lx > self.city.n_blocks_east or by + ly > self.city.n_blocks_north:
+                raise ValueError(
+                    f"vehicle.loop_start_block {tuple(self.vehicle.loop_start_block)} + loop_blocks "
+                    f"{tuple(self.vehicle.loop_blocks)} leaves the city grid of "
+                    f"{self.city.n_blocks_east} x {self.city.n_blocks_north} blocks")
+        if self.city.layout == CityLayout.GEOJSON and self.city.footprints_file is None:
+            raise ValueError("city.layout 'geojson' needs city.footprints_file")
+        if self.city.layout == CityLayout.GEOJSON and not self.vehicle.waypoints_enu_m:
+            raise ValueError("city.layout 'geojson' needs vehicle.waypoints_enu_m (the loop)")
+        if self.vehicle.waypoints_enu_m is not None and len(self.vehicle.waypoints_enu_m) < 3:
+            raise ValueError("vehicle.waypoints_enu_m needs at least 3 points for a closed loop")
+        return self
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Read a scenario YAML file (None: the built-in urban canyon, ``configs/urban_canyon.yaml``).
+
+    Raises
+    ------
+    ConfigError
+        the file is missing or not YAML, or a key is unknown or has an invalid value.
+    """
+    p = Path(path) if path is not None else CONFIG_DIR / "urban_canyon.yaml"
+    if not p.exists():
+        raise ConfigError(f"{p}: scenario file not found")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: a scenario file must be a mapping of sections")
+    try:
+        sc = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{p}: " + format_validation_error(exc)) from None
+    if sc.city.footprints_file is not None and not sc.city.footprints_file.is_absolute():
+        sc.city.footprints_file = (p.parent / sc.city.footprints_file).resolve()
+    return sc
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    """One line per problem: 'section.key: message'."""
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
+        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
+        parts.append(f"{loc}: {msg}")
+    return "; ".join(parts)
+
+
+def scenario_to_yaml(sc: Scenario) -> str:
+    """The resolved scenario as YAML (every default written out)."""
+    return yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
