@@ -76,11 +76,14 @@ def _interp_truth(truth: Trajectory, t: np.ndarray, max_gap_s: float) -> np.ndar
     exact = (j < tt.size) & (np.abs(tt[np.minimum(j, tt.size - 1)] - t) < 1e-6)
     out[exact] = pp[j[exact]]
     # Just outside the first/last truth epoch (a solution tagged by an estimated clock can sit
-    # nanoseconds to milliseconds beyond it): hold the end value within 10 ms.
-    before = (j == 0) & (tt[0] - t < 0.01)
-    after = (j == tt.size) & (t - tt[-1] < 0.01)
-    out[before] = pp[0]
-    out[after] = pp[-1]
+    # nanoseconds to milliseconds beyond it): extrapolate linearly over at most 10 ms.
+    before = ~exact & (j == 0) & (tt[0] - t < 0.01)
+    after = ~exact & (j == tt.size) & (t - tt[-1] < 0.01)
+    if tt.size > 1:
+        v0 = (pp[1] - pp[0]) / (tt[1] - tt[0])
+        v1 = (pp[-1] - pp[-2]) / (tt[-1] - tt[-2])
+        out[before] = pp[0] + (t[before] - tt[0])[:, None] * v0
+        out[after] = pp[-1] + (t[after] - tt[-1])[:, None] * v1
     inner = ~exact & (j > 0) & (j < tt.size)
     j0, j1 = j[inner] - 1, j[inner]
     gap = tt[j1] - tt[j0]
