@@ -294,7 +294,7 @@ def _kerbside(grid: StreetGrid, cfg: City, rng: np.random.Generator,
                     solid_s.append([0.2, 0.2, 7.0])
                 solid_y.append(0.0)
                 solid_l.append(FURNITURE)
-            if st.width_m >= 18.0:
+            if st.width_m >= cfg.parking_min_street_width_m:
                 lane = st.coord_m + side * (st.width_m / 2 - 1.2)
                 for s in put(cfg.parked_cars_per_100m):
                     p = _street_point(st, s, lane)

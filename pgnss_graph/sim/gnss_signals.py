@@ -142,8 +142,7 @@ def _reflections(a_enu: np.ndarray, s_enu: np.ndarray, walls: Walls, max_dist: f
         z = np.zeros(0, int)
         return z, z, np.zeros((0, 3)), np.zeros(0)
     nrm = walls.normal[w_idx]
-    alpha = (a_enu[None, :] - p0[w_idx]) @ np.eye(3)
-    alpha = np.einsum("ij,ij->i", alpha, nrm)  # (w,)
+    alpha = np.einsum("ij,ij->i", a_enu[None, :] - p0[w_idx], nrm)  # antenna distance, (w,)
     c = s_enu @ nrm.T  # (s, w) = cos(el) cos(daz)
     ok = (alpha[None, :] > 0.2) & (c > 1e-3)
     si, wj = np.nonzero(ok)
@@ -196,7 +195,6 @@ def simulate_receiver(nav: NavData, sats: np.ndarray, errors: SatelliteErrors, c
     t_true = tags - clk  # true time of each measurement (receiver tags run clk ahead)
     ant, ant_vel = antenna_ecef(t_true)
     frame = env.frame
-    lat0, _, _ = ecef_to_geodetic(frame.origin_ecef_m)
     n_sat = sats.size
     sys_of = np.array([s[0] for s in sats])
     codes = np.array([SIGNAL_OF_SYSTEM[s][0] for s in sys_of])
@@ -243,16 +241,13 @@ def simulate_receiver(nav: NavData, sats: np.ndarray, errors: SatelliteErrors, c
             if env.walls is not None and len(env.walls):
                 si, _, p, exc = _reflections(a_enu, s_enu[vi], env.walls, cfg.max_reflection_distance_m)
                 if si.size:
-                    nrm = np.zeros_like(p)  # push the leg origins off the wall
                     to_a = a_enu[None, :] - p
                     d_a = np.linalg.norm(to_a, axis=1)
                     to_a /= d_a[:, None]
-                    nrm = to_a * 0.05
-                    ok = _free(env, p + nrm, s_enu[vi][si], np.inf, tk)
-                    ok &= _free(env, p + nrm, to_a, d_a - 0.1, tk)
-                    for j in np.nonzero(ok)[0]:
-                        g = vi[si[j]]
-                        refl_excess[g] = min(refl_excess[g], exc[j])
+                    start = p + 0.05 * to_a  # leg origins just off the wall
+                    ok = _free(env, start, s_enu[vi][si], np.inf, tk)
+                    ok &= _free(env, start, to_a, d_a - 0.1, tk)
+                    np.minimum.at(refl_excess, vi[si[ok]], exc[ok])
         # Persistent propensity (AR(1), 20 s) decides which blocked-unreflected signals stay.
         prop = np.clip(rho_decay * prop + (1 - rho_decay) * rng.uniform(0, 1, n_sat), 0, 1)
         has_refl = np.isfinite(refl_excess)

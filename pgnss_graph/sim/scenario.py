@@ -65,6 +65,7 @@ class City(_Model):
     trees_per_100m: float = Field(2.0, ge=0)
     street_furniture_per_100m: float = Field(3.0, ge=0)
     parked_cars_per_100m: float = Field(3.0, ge=0)
+    parking_min_street_width_m: float = Field(18.0, ge=0)
     open_clearance_m: float = Field(250.0, gt=0, description="'open' layout: nearest building")
 
     @field_validator("height_range_m", "block_size_m", "street_width_m", "podium_height_m",

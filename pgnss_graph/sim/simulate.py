@@ -27,7 +27,7 @@ from ..gnss.rinex import read_nav
 from ..gnss.rinex.writer import ObsHeaderInfo, write_nav, write_obs
 from ..gnss.time import gps_seconds, normalise
 from ..datasets.ros_messages import LEAP_SECONDS, BagWriter, gps_to_unix_ns
-from .city import CityLayout, build_world
+from .city import build_world
 from .citymap import perturb_map
 from .constellation import broadcast_records
 from .gnss_signals import (SIGNAL_OF_SYSTEM, Environment, ReceiverTruth, SatelliteErrors,
