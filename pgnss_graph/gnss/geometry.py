@@ -32,3 +32,10 @@ def geometric_range_m(sat_ecef_m: np.ndarray, rx_ecef_m: np.ndarray) -> tuple[np
     d = s - r
     dist = np.linalg.norm(d, axis=-1)
     return dist + sagnac_m(s, r), d / dist[..., None]
+
+
+def range_gradient(sat_ecef_m: np.ndarray, los: np.ndarray) -> np.ndarray:
+    """d(range incl. Sagnac)/d(receiver ECEF position), (n, 3), from the unit LOS vectors."""
+    s = np.atleast_2d(np.asarray(sat_ecef_m, float))
+    sag = (OMEGA_E_GPS_RAD_S / C_M_S) * np.column_stack([-s[:, 1], s[:, 0], np.zeros(len(s))])
+    return -np.atleast_2d(los) + sag
