@@ -147,6 +147,33 @@ def simulate(
     typer.echo(f"wrote {summary.out_dir}")
 
 
+@app.command()
+def run(
+    config: Optional[Path] = typer.Argument(None, help="Run configuration YAML (default: the "
+                                            "built-in urban-canyon scenario)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default: runs/<name>-<time>)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+) -> None:
+    """The main job: every estimator on one dataset, evaluated, with a report."""
+    from .config import load_run_config
+    from .evaluation.report_text import stats_table
+    from .pipeline import RunPipeline
+
+    cfg = load_run_config(config)
+    out = out or Path("runs") / f"{cfg.run_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    result = _with_progress(lambda cb: RunPipeline(cfg, out, cb).run(), quiet, {})
+    if result.stats:
+        typer.echo(stats_table(result.stats))
+    else:
+        for name, m in result.metrics["methods"].items():
+            typer.echo(f"{name:15s} availability {100 * m['availability']:.1f} %  ({m['n_epochs']} epochs)")
+    typer.echo(f"wrote {out} (report.md, metrics.json, plots/, trajectories/)")
+    if not result.complete:
+        for name, why in result.errors.items():
+            typer.echo(f"error: {name}: {why}", err=True)
+        raise PgnssError(f"run incomplete: {len(result.errors)} method(s) failed (see {out}/report.md)")
+
+
 def _with_progress(work, quiet: bool, stages: dict[str, str]):
     """Run ``work(callback)`` with one rich progress bar per stage."""
     if quiet or not sys.stderr.isatty():

@@ -8,10 +8,11 @@ with los the unit vector from the antenna to the satellite (ECEF), d_rx the rece
 (s/s, a state shared by all constellations: one oscillator) and d_sat the satellite's. The
 antenna's rotation-induced velocity (omega x lever) is neglected (centimetres per second).
 
-GTSAM's native ``DopplerFactor`` models the receiver drift as the difference of two clock-bias
-states over dt instead of a drift state; the test shows both give the same error when the drift
-equals that difference, and the graph uses this CustomFactor, which carries the drift state of
-the clock model.
+GTSAM's native ``DopplerFactorArm`` computes the same model with the receiver drift written as
+the difference of two consecutive clock-bias states over dt (and the line of sight from a given
+approximate antenna position); the tests show the two agree. The graph uses the native factor
+(``native_doppler_factor``): a Python CustomFactor costs a copy of the optimiser's whole Values
+per call, which a batch over hours of 1 Hz data cannot afford (``benchmarks/bench_graph.py``).
 """
 
 from __future__ import annotations
@@ -66,3 +67,16 @@ def doppler_factor(pose_key: int, vel_key: int, drift_key: int, range_rate_m_s: 
         return np.array([los @ dv + C_M_S * (drift - sat_drift_s_s) - range_rate_m_s])
 
     return gtsam.CustomFactor(noise, [pose_key, vel_key, drift_key], error)
+
+
+def native_doppler_factor(pose_key: int, vel_key: int, clk_prev_key: int, clk_key: int,
+                          range_rate_m_s: float, wavelength_m: float, sat_ecef_m: np.ndarray,
+                          sat_vel_ecef_m_s: np.ndarray, sat_drift_s_s: float, approx_ant_ecef_m: np.ndarray,
+                          lever_arm_m: np.ndarray, ecef_T_enu: gtsam.Pose3, dt_s: float,
+                          noise: gtsam.noiseModel.Base) -> gtsam.NonlinearFactor:
+    """GTSAM's DopplerFactorArm: drift = (c_k - c_prev) / dt; Doppler in Hz = -rate / lambda."""
+    return gtsam.DopplerFactorArm(pose_key, vel_key, clk_prev_key, clk_key, float(-range_rate_m_s / wavelength_m),
+                                  float(wavelength_m), np.asarray(sat_ecef_m, float),
+                                  np.asarray(sat_vel_ecef_m_s, float), np.asarray(approx_ant_ecef_m, float),
+                                  np.asarray(lever_arm_m, float), ecef_T_enu, np.zeros(3), float(dt_s),
+                                  float(sat_drift_s_s), noise)

@@ -1,5 +1,17 @@
 """Motion and clock models between consecutive states.
 
+Native (used by the graphs, C++ speed):
+
+- ``free_motion_factor``: GTSAM's ``ImuFactor`` with zero gravity and zero measurements, i.e.
+  p_j = p_i + v_i dt, v_j = v_i, R_j = R_i, with the accelerometer noise density acting as
+  white-noise acceleration and the gyro noise density as attitude random walk: a native
+  constant-velocity model for Pose3 + velocity states.
+- ``clock_second_difference_factor``: the clock-drift random walk as a linear factor on three
+  consecutive clock biases, ((c_k - c_j)/dt_jk - (c_j - c_i)/dt_ij) ~ N(0, s^2), inside a
+  ``LinearContainerFactor`` (exact: clocks are a vector space).
+
+Python CustomFactors (explicit models; for tests, benchmarks and the optional constraint):
+
 - Constant velocity (white-noise acceleration of PSD q, m^2/s^3): with dt between states,
   e = [t_j - t_i - v_i dt ; v_j - v_i] ~ N(0, q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]])
   (the exact discretisation, a dense 6x6 covariance). CustomFactor: no native factor links a
@@ -98,3 +110,38 @@ def clock_bias_factor(ci: int, cj: int, di: int, dt_s: float, q_bias_s2_s: float
 def clock_drift_factor(di: int, dj: int, dt_s: float, q_drift_s2_s3: float) -> gtsam.NonlinearFactor:
     return gtsam.BetweenFactorDouble(di, dj, 0.0,
                                      gtsam.noiseModel.Isotropic.Sigma(1, np.sqrt(q_drift_s2_s3 * dt_s)))
+
+
+def free_motion_factor(xi: int, vi: int, xj: int, vj: int, bi: int, dt_s: float,
+                       accel_psd_m2_s3: float, rot_psd_rad2_s: float, steps: int = 10) -> gtsam.NonlinearFactor:
+    """Native constant-velocity + attitude-random-walk factor (ImuFactor, zero gravity/input)."""
+    params = gtsam.PreintegrationParams(np.zeros(3))
+    params.setAccelerometerCovariance(np.eye(3) * accel_psd_m2_s3)
+    params.setGyroscopeCovariance(np.eye(3) * rot_psd_rad2_s)
+    params.setIntegrationCovariance(np.eye(3) * 1e-9)
+    pim = gtsam.PreintegratedImuMeasurements(params, gtsam.imuBias.ConstantBias())
+    h = dt_s / steps
+    for _ in range(steps):
+        pim.integrateMeasurement(np.zeros(3), np.zeros(3), h)
+    return gtsam.ImuFactor(xi, vi, xj, vj, bi, pim)
+
+
+def zero_bias_prior(bi: int, sigma: float = 1e-6) -> gtsam.NonlinearFactor:
+    """Pins the (unused) bias of a ``free_motion_factor`` at zero."""
+    return gtsam.PriorFactorConstantBias(bi, gtsam.imuBias.ConstantBias(),
+                                         gtsam.noiseModel.Isotropic.Sigma(6, sigma))
+
+
+def clock_second_difference_factor(ci: int, cj: int, ck: int, dt_ij: float, dt_jk: float,
+                                   q_bias_s2_s: float, q_drift_s2_s3: float,
+                                   x0: tuple[float, float, float]) -> gtsam.NonlinearFactor:
+    """Change of the clock rate over two intervals, linear in the three biases (seconds)."""
+    a = np.array([1.0 / dt_ij, -(1.0 / dt_ij + 1.0 / dt_jk), 1.0 / dt_jk])
+    var = q_drift_s2_s3 * 0.5 * (dt_ij + dt_jk) + q_bias_s2_s * (1.0 / dt_ij + 1.0 / dt_jk)
+    lin = gtsam.Values()
+    for key, val in zip((ci, cj, ck), x0):
+        lin.insert(key, float(val))
+    b = -float(a @ np.asarray(x0, float))
+    jf = gtsam.JacobianFactor(ci, a[0:1].reshape(1, 1), cj, a[1:2].reshape(1, 1), ck, a[2:3].reshape(1, 1),
+                              np.array([b]), gtsam.noiseModel.Isotropic.Sigma(1, np.sqrt(var)))
+    return gtsam.LinearContainerFactor(jf, lin)

@@ -58,6 +58,51 @@ def base_corrections(base: CodeObservables, base_pos_ecef_m: np.ndarray, cfg: Sp
     return corr, var, el
 
 
+def record_corrections(rover: CodeObservables, base: CodeObservables, base_pos_ecef_m: np.ndarray,
+                       cfg: SppConfig, max_age_s: float = 30.0
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Base correction for every rover record (the base record of the same satellite at the base
+    epoch nearest in time, within ``max_age_s``).
+
+    Returns
+    -------
+    corr_m : (n_rover_records,) correction, NaN where none
+    var_m2 : (n_rover_records,) its variance
+    matched : (n_rover_epochs,) whether the epoch has a base epoch within ``max_age_s``
+
+    Raises
+    ------
+    PgnssError
+        if no rover epoch has a base epoch within ``max_age_s``.
+    """
+    corr_b, var_b, _ = base_corrections(base, base_pos_ecef_m, cfg)
+    t_r = gps_seconds(rover.epoch_week, rover.epoch_tow_s)
+    t_b = gps_seconds(base.epoch_week, base.epoch_tow_s)
+    j = np.clip(np.searchsorted(t_b, t_r), 1, max(t_b.size - 1, 1)) if t_b.size > 1 else np.zeros(t_r.size, int)
+    if t_b.size > 1:
+        j = np.where(np.abs(t_b[j - 1] - t_r) <= np.abs(t_b[j] - t_r), j - 1, j)
+    age = np.abs(t_b[j] - t_r)
+    matched = age <= max_age_s
+    if not np.any(matched):
+        raise PgnssError(f"no base epoch within {max_age_s:.0f} s of any rover epoch "
+                         f"(rover {t_r.min():.0f}-{t_r.max():.0f}, base {t_b.min():.0f}-{t_b.max():.0f} "
+                         "GPS seconds): are the files from the same day?")
+    sats = np.unique(np.concatenate([rover.sat, base.sat]))
+    sid_r = np.searchsorted(sats, rover.sat)
+    sid_b = np.searchsorted(sats, base.sat)
+    key_b = base.epoch.astype(np.int64) * sats.size + sid_b
+    order = np.argsort(key_b)
+    key_sorted = key_b[order]
+    key_r = j[rover.epoch].astype(np.int64) * sats.size + sid_r
+    pos_ = np.minimum(np.searchsorted(key_sorted, key_r), key_sorted.size - 1)
+    found = (key_sorted[pos_] == key_r) & matched[rover.epoch]
+    extra = np.full(rover.pr_m.size, np.nan)
+    var_extra = np.zeros(rover.pr_m.size)
+    extra[found] = corr_b[order[pos_[found]]]
+    var_extra[found] = var_b[order[pos_[found]]]
+    return extra, var_extra, matched
+
+
 def dgnss(rover: CodeObservables, base: CodeObservables, base_pos_ecef_m: np.ndarray,
           cfg: SppConfig, nav: NavData | None = None, x0_ecef_m: np.ndarray | None = None,
           max_age_s: float = 30.0) -> SnapshotSolution:
@@ -76,33 +121,7 @@ def dgnss(rover: CodeObservables, base: CodeObservables, base_pos_ecef_m: np.nda
         if no rover epoch has a base epoch within ``max_age_s``.
     """
     cfg = SppConfig(**{**cfg.__dict__, "iono": False})
-    corr_b, var_b, _ = base_corrections(base, base_pos_ecef_m, cfg)
-    t_r = gps_seconds(rover.epoch_week, rover.epoch_tow_s)
-    t_b = gps_seconds(base.epoch_week, base.epoch_tow_s)
-    j = np.clip(np.searchsorted(t_b, t_r), 1, max(t_b.size - 1, 1)) if t_b.size > 1 else np.zeros(t_r.size, int)
-    if t_b.size > 1:
-        j = np.where(np.abs(t_b[j - 1] - t_r) <= np.abs(t_b[j] - t_r), j - 1, j)
-    age = np.abs(t_b[j] - t_r)
-    matched = age <= max_age_s
-    if not np.any(matched):
-        raise PgnssError(f"no base epoch within {max_age_s:.0f} s of any rover epoch "
-                         f"(rover {t_r.min():.0f}-{t_r.max():.0f}, base {t_b.min():.0f}-{t_b.max():.0f} "
-                         "GPS seconds): are the files from the same day?")
-    # Join rover records with the base record of the same satellite at the matched base epoch.
-    sats = np.unique(np.concatenate([rover.sat, base.sat]))
-    sid_r = np.searchsorted(sats, rover.sat)
-    sid_b = np.searchsorted(sats, base.sat)
-    key_b = base.epoch.astype(np.int64) * sats.size + sid_b
-    order = np.argsort(key_b)
-    key_sorted = key_b[order]
-    key_r = j[rover.epoch].astype(np.int64) * sats.size + sid_r
-    pos_ = np.searchsorted(key_sorted, key_r)
-    pos_ = np.minimum(pos_, key_sorted.size - 1)
-    found = (key_sorted[pos_] == key_r) & matched[rover.epoch]
-    extra = np.full(rover.pr_m.size, np.nan)
-    var_extra = np.zeros(rover.pr_m.size)
-    extra[found] = corr_b[order[pos_[found]]]
-    var_extra[found] = var_b[order[pos_[found]]]
+    extra, var_extra, matched = record_corrections(rover, base, base_pos_ecef_m, cfg, max_age_s)
     n_unmatched = int(np.sum(~matched))
     if n_unmatched:
         log.warning("%d rover epochs have no base epoch within %.0f s; they are unavailable",

@@ -1,0 +1,151 @@
+"""Run configuration of ``pgnss run`` (pydantic models, YAML files, unknown keys rejected).
+
+A run names a dataset (the built-in simulator scenario, or RINEX files with optional base and
+ground truth), the methods to run, and the settings of each estimator. Relative paths in a file
+are resolved against the file's folder. ``RunConfig.resolved()`` is what the run folder keeps.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from .errors import ConfigError
+from .estimators.settings import GraphSettings
+from .sim.scenario import CONFIG_DIR, format_validation_error
+
+
+class DatasetKind(str, Enum):
+    SIMULATED = "simulated"
+    RINEX = "rinex"
+
+
+class Method(str, Enum):
+    LS = "ls"
+    WLS = "wls"
+    DGNSS = "dgnss"
+    FGO_BATCH = "fgo_batch"
+    FGO_FIXED_LAG = "fgo_fixed_lag"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Dataset(_Model):
+    """Where the measurements come from.
+
+    ``simulated``: ``scenario`` (default: the built-in urban canyon) is simulated once and cached.
+    ``rinex``: rover observations and navigation files, optional base and ground truth.
+    """
+
+    kind: DatasetKind = DatasetKind.SIMULATED
+    name: Optional[str] = None
+    scenario: Optional[Path] = None
+    rover_obs: Optional[Path] = None
+    nav: list[Path] = Field(default_factory=list)
+    base_obs: Optional[Path] = None
+    base_pos_ecef_m: Optional[tuple[float, float, float]] = None
+    truth: Optional[str] = Field(None, description="file, or 'lat,lon,h' of a static point")
+    truth_label: str = "ground truth"
+    systems: str = "GC"
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @field_validator("systems")
+    @classmethod
+    def _systems(cls, v: str) -> str:
+        letters = "".join(ch for ch in v.upper() if ch.isalpha())
+        if not letters or set(letters) - set("GECJ"):
+            raise ValueError(f"systems must use G, E, C, J (got {v!r})")
+        return letters
+
+
+class SnapshotSettings(_Model):
+    elev_mask_deg: float = Field(15.0, ge=0, lt=90)
+    cn0_mask_dbhz: float = Field(0.0, ge=0)
+    sigma0_m: float = Field(3.0, gt=0)
+
+
+class RunConfig(_Model):
+    name: Optional[str] = None
+    dataset: Dataset = Dataset()
+    methods: list[Method] = Field(default_factory=lambda: list(Method))
+    snapshot: SnapshotSettings = SnapshotSettings()
+    graph: GraphSettings = GraphSettings()
+    plots: bool = True
+
+    @property
+    def run_name(self) -> str:
+        if self.name:
+            return self.name
+        if self.dataset.name:
+            return self.dataset.name
+        if self.dataset.kind == DatasetKind.SIMULATED:
+            return (self.dataset.scenario.stem if self.dataset.scenario else "urban_canyon")
+        return self.dataset.rover_obs.stem if self.dataset.rover_obs else "run"
+
+    def resolved(self) -> dict:
+        return self.model_dump(mode="json")
+
+
+def load_run_config(path: str | Path | None) -> RunConfig:
+    """Read a run configuration (None: the built-in urban-canyon run).
+
+    Raises
+    ------
+    ConfigError
+        missing file, invalid YAML, unknown key, invalid value, or a referenced file that is
+        missing.
+    """
+    if path is None:
+        cfg = RunConfig()
+        cfg.dataset.scenario = CONFIG_DIR / "urban_canyon.yaml"
+        return cfg
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"{p}: run configuration not found")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: a run configuration must be a mapping of sections")
+    try:
+        cfg = RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{p}: " + format_validation_error(exc)) from None
+    base = p.resolve().parent
+    ds = cfg.dataset
+
+    def res(q: Path | None) -> Path | None:
+        return None if q is None else (q if q.is_absolute() else (base / q).resolve())
+
+    ds.scenario = res(ds.scenario)
+    ds.rover_obs = res(ds.rover_obs)
+    ds.nav = [res(n) for n in ds.nav]
+    ds.base_obs = res(ds.base_obs)
+    if ds.truth and not _looks_like_point(ds.truth):
+        ds.truth = str(res(Path(ds.truth)))
+    if ds.kind == DatasetKind.SIMULATED and ds.scenario is None:
+        ds.scenario = CONFIG_DIR / "urban_canyon.yaml"
+    if ds.kind == DatasetKind.RINEX:
+        if ds.rover_obs is None or not ds.nav:
+            raise ConfigError(f"{p}: a 'rinex' dataset needs dataset.rover_obs and dataset.nav")
+        for q in [ds.rover_obs, *ds.nav] + ([ds.base_obs] if ds.base_obs else []):
+            if not q.exists():
+                raise ConfigError(f"{p}: dataset file not found: {q}")
+    if Method.DGNSS in cfg.methods and ds.kind == DatasetKind.RINEX and ds.base_obs is None:
+        raise ConfigError(f"{p}: method dgnss needs dataset.base_obs")
+    return cfg
+
+
+def _looks_like_point(text: str) -> bool:
+    parts = [x for x in text.replace(",", " ").split() if x]
+    try:
+        return len(parts) == 3 and all(float(x) or True for x in parts)
+    except ValueError:
+        return False

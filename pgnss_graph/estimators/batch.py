@@ -1,0 +1,103 @@
+"""Offline full-batch Levenberg-Marquardt over the whole sequence, with marginal covariances."""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Callable
+
+import gtsam
+import numpy as np
+
+from ..errors import SolverError
+from ..factors import keys as K
+from ..frames import EnuFrame
+from ..gnss.epochs import GnssEpoch
+from .gnss_graph import GnssGraphBuilder, clock_jumps, initial_guesses
+from .result import TrajectoryEstimate
+from .settings import GraphSettings
+
+log = logging.getLogger("pgnss_graph.batch")
+
+
+def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
+                      extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None
+                      ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """The whole problem: all states, measurement, motion and prior factors, initial values.
+
+    ``extra(k)`` may return more factors for epoch k (LiDAR odometry, city-model priors, ...).
+    """
+    guesses = initial_guesses(epochs, builder)
+    jumps = clock_jumps(epochs, builder.systems, builder.s.clock_jump_threshold_s)
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    for k, ep in enumerate(epochs):
+        values.insert(builder.values(k, guesses[k]))
+        sd_vals, _ = builder.sd_clock_values(ep, k, guesses[k])
+        values.insert(sd_vals)
+        prev = None if (k == 0 or jumps[k]) else (k - 1, epochs[k - 1].t_s)
+        graph.push_back(builder.measurement_factors(ep, k, guesses[k], prev))
+        if k == 0:
+            graph.push_back(builder.prior_factors(0, guesses[0]))
+        else:
+            graph.push_back(builder.motion_factors(k - 1, k, ep.t_s - epochs[k - 1].t_s))
+            values.insert(builder.motion_values(k - 1))
+            if jumps[k]:
+                graph.push_back(builder.clock_anchor_factors(k, guesses[k]))
+            elif k >= 2 and not jumps[k - 1]:
+                graph.push_back(builder.clock_factors(
+                    (k - 2, k - 1, k), (epochs[k - 2].t_s, epochs[k - 1].t_s, ep.t_s),
+                    (guesses[k - 2].clocks_s, guesses[k - 1].clocks_s, guesses[k].clocks_s)))
+        if extra is not None:
+            graph.push_back(extra(k))
+    return graph, values
+
+
+def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFrame,
+                lever_arm_m: np.ndarray, systems: list[str], method: str = "fgo_batch",
+                extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None) -> TrajectoryEstimate:
+    """Solve the whole sequence at once.
+
+    Raises
+    ------
+    SolverError
+        no epochs, or the optimiser produced a non-finite or indeterminate solution.
+    """
+    if not epochs:
+        raise SolverError("no GNSS epochs to solve")
+    t0 = time.perf_counter()
+    builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems)
+    graph, values = build_batch_graph(epochs, builder, extra)
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(settings.batch_max_iterations)
+    params.setRelativeErrorTol(1e-5)
+    params.setAbsoluteErrorTol(1e-5)
+    try:
+        opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+        result = opt.optimize()
+    except RuntimeError as exc:
+        raise SolverError(f"batch optimisation failed: {exc}") from None
+    err = graph.error(result)
+    if not np.isfinite(err):
+        raise SolverError("batch optimisation diverged (non-finite error)")
+    n = len(epochs)
+    poses = [result.atPose3(K.X(k)) for k in range(n)]
+    vels = np.array([result.atPoint3(K.V(k)) for k in range(n)])
+    clocks = {s: np.array([result.atDouble(K.C(s, k)) for k in range(n)]) for s in systems}
+    cov = None
+    if settings.marginals:
+        cov = np.full((n, 3, 3), np.nan)
+        try:
+            marg = gtsam.Marginals(graph, result)
+            for k in range(n):
+                c = marg.marginalCovariance(K.X(k))  # tangent [rot, trans(body)]
+                r = poses[k].rotation().matrix()
+                cov[k] = r @ c[3:, 3:] @ r.T
+        except RuntimeError as exc:
+            log.warning("marginal covariances unavailable: %s", exc)
+    est = TrajectoryEstimate.from_poses(np.array([e.t_s for e in epochs]), poses, vels, clocks, frame,
+                                        lever_arm_m, cov, method=method)
+    est.runtime_s = time.perf_counter() - t0
+    est.info = {"iterations": opt.iterations(), "final_error": float(err), "n_factors": graph.size(),
+                "n_variables": result.size()}
+    return est

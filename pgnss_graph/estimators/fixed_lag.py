@@ -1,0 +1,152 @@
+"""Online estimation: an iSAM2 fixed-lag smoother behind a streaming API.
+
+``FixedLagEstimator.process(epoch)`` takes the next GNSS epoch (in time order, optionally with
+extra factors for that epoch: LiDAR odometry, city-model priors, IMU), updates the smoother and
+returns the current estimate of that epoch: what a live system would output. ``pgnss run``
+replays a data set through this same object. Keys older than ``lag_s`` are marginalised by
+GTSAM's ``IncrementalFixedLagSmoother``; clock keys get their own relinearisation thresholds
+(their values are seconds, far below the default threshold).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from ..errors import SolverError
+from ..factors import keys as K
+from ..frames import EnuFrame
+from ..gnss.epochs import GnssEpoch
+from .gnss_graph import GnssGraphBuilder, StateGuess, initial_guesses
+from .result import TrajectoryEstimate
+from .settings import GraphSettings
+
+
+@dataclass
+class EpochEstimate:
+    k: int
+    t_s: float
+    pose: gtsam.Pose3
+    vel_enu: np.ndarray
+    clocks_s: dict[str, float]
+    drift_s_s: float
+    latency_s: float
+
+
+class FixedLagEstimator:
+    """Streaming GNSS (+ other factors) estimator over a sliding window of ``settings.lag_s``."""
+
+    def __init__(self, settings: GraphSettings, frame: EnuFrame, lever_arm_m: np.ndarray,
+                 systems: list[str]) -> None:
+        self.s = settings
+        self.builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems)
+        params = gtsam.ISAM2Params()
+        thr = gtsam.ISAM2ThresholdMap()
+        thr.insert(("x", np.full(6, 0.05)))
+        thr.insert(("v", np.full(3, 0.05)))
+        thr.insert(("i", np.full(6, 1.0)))
+        for ch in ("g", "b", "e", "j", "h", "k", "f", "q"):
+            thr.insert((ch, np.array([1e-9])))
+        params.setRelinearizeThreshold(thr)
+        params.relinearizeSkip = 1
+        self.smoother = gtsam.IncrementalFixedLagSmoother(settings.lag_s, params)
+        self.k = -1
+        self.last: EpochEstimate | None = None
+        self._last_t: float | None = None
+        self._clock_chain: list[tuple[int, float, dict[str, float]]] = []
+        self.history: list[EpochEstimate] = []
+
+    def _guess(self, ep: GnssEpoch, dt: float) -> tuple[StateGuess, bool]:
+        """Prediction from the last estimate; a clock jump seen in the snapshot resets the clock."""
+        prev = StateGuess(self.last.pose, self.last.vel_enu, dict(self.last.clocks_s), self.last.drift_s_s)
+        g = self.builder.predict(prev, dt)
+        jump = False
+        for sy, c in ep.spp_clock_s.items():
+            if sy in g.clocks_s and np.isfinite(c) and abs(c - g.clocks_s[sy]) > self.s.clock_jump_threshold_s:
+                jump = True
+        if jump:
+            g.clocks_s = {sy: (ep.spp_clock_s.get(sy) if np.isfinite(ep.spp_clock_s.get(sy, np.nan))
+                               else g.clocks_s[sy]) for sy in g.clocks_s}
+        return g, jump
+
+    def process(self, ep: GnssEpoch, extra: gtsam.NonlinearFactorGraph | None = None) -> EpochEstimate:
+        """Add the next epoch; returns the smoother's estimate of it after the update."""
+        t0 = time.perf_counter()
+        b = self.builder
+        self.k += 1
+        k = self.k
+        graph = gtsam.NonlinearFactorGraph()
+        values = gtsam.Values()
+        jump = False
+        if k == 0:
+            guess = initial_guesses([ep], b)[0]
+            graph.push_back(b.prior_factors(0, guess))
+        else:
+            dt = ep.t_s - self._last_t
+            if dt <= 0:
+                raise SolverError(f"epochs must come in time order (t={ep.t_s} after {self._last_t})")
+            guess, jump = self._guess(ep, dt)
+            graph.push_back(b.motion_factors(k - 1, k, dt))
+            values.insert(b.motion_values(k - 1))
+            if jump:
+                graph.push_back(b.clock_anchor_factors(k, guess))
+                self._clock_chain = []
+            elif len(self._clock_chain) == 2:
+                (k0, t0_, c0), (k1, t1_, c1) = self._clock_chain
+                graph.push_back(b.clock_factors((k0, k1, k), (t0_, t1_, ep.t_s), (c0, c1, guess.clocks_s)))
+        values.insert(b.values(k, guess))
+        sd_vals, _ = b.sd_clock_values(ep, k, guess)
+        values.insert(sd_vals)
+        prev = None if (k == 0 or jump) else (k - 1, self._last_t)
+        graph.push_back(b.measurement_factors(ep, k, guess, prev))
+        if extra is not None:
+            graph.push_back(extra)
+        stamps = {key: ep.t_s for key in values.keys()}
+        try:
+            self.smoother.update(graph, values, stamps)
+            for _ in range(self.s.isam2_iterations - 1):
+                self.smoother.update()
+            est = self.smoother.calculateEstimate()
+        except RuntimeError as exc:
+            raise SolverError(f"fixed-lag smoother failed at epoch {ep.index} (t={ep.t_s:.1f}): {exc}") from None
+        pose = est.atPose3(K.X(k))
+        if not np.all(np.isfinite(pose.translation())):
+            raise SolverError(f"fixed-lag smoother diverged at epoch {ep.index} (t={ep.t_s:.1f})")
+        clocks = {s: est.atDouble(K.C(s, k)) for s in b.systems}
+        drift = self.last.drift_s_s if self.last is not None else guess.drift_s_s
+        if k > 0 and not jump and est.exists(K.C(b.systems[0], k - 1)):
+            drift = (clocks[b.systems[0]] - est.atDouble(K.C(b.systems[0], k - 1))) / (ep.t_s - self._last_t)
+        out = EpochEstimate(k, ep.t_s, pose, np.asarray(est.atPoint3(K.V(k))), clocks, float(drift),
+                            time.perf_counter() - t0)
+        self._clock_chain = (self._clock_chain + [(k, ep.t_s, dict(clocks))])[-2:]
+        self.last = out
+        self._last_t = ep.t_s
+        self.history.append(out)
+        return out
+
+    def trajectory(self, frame: EnuFrame, lever_arm_m: np.ndarray, method: str = "fgo_fixed_lag") -> TrajectoryEstimate:
+        """The online estimates collected so far (each as output right after its epoch)."""
+        h = self.history
+        est = TrajectoryEstimate.from_poses(
+            np.array([e.t_s for e in h]), [e.pose for e in h], np.array([e.vel_enu for e in h]),
+            {s: np.array([e.clocks_s[s] for e in h]) for s in self.builder.systems}, frame, lever_arm_m,
+            latency=np.array([e.latency_s for e in h]), method=method)
+        est.runtime_s = float(np.sum(est.latency_s))
+        return est
+
+
+def run_fixed_lag(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFrame,
+                  lever_arm_m: np.ndarray, systems: list[str], method: str = "fgo_fixed_lag",
+                  extra=None, progress=None) -> TrajectoryEstimate:
+    """Replay epochs through a :class:`FixedLagEstimator` (``extra(k)``: more factors for epoch k)."""
+    if not epochs:
+        raise SolverError("no GNSS epochs to solve")
+    est = FixedLagEstimator(settings, frame, lever_arm_m, systems)
+    for k, ep in enumerate(epochs):
+        est.process(ep, extra(k) if extra is not None else None)
+        if progress is not None:
+            progress(k / len(epochs))
+    return est.trajectory(frame, lever_arm_m, method)

@@ -1,0 +1,51 @@
+"""Settings of the graph estimators (pydantic: YAML-loadable, unknown keys rejected)."""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import Optional
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..factors.robust import Kernel
+
+
+class PseudorangeMode(str, Enum):
+    UNDIFFERENCED = "undifferenced"
+    DOUBLE_DIFFERENCE = "double_difference"
+
+
+class RobustSettings(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    kernel: Kernel = Kernel.HUBER
+    k: float = Field(1.345, gt=0)
+
+
+class GraphSettings(BaseModel):
+    """Noise models, robust kernels and solver options of the navigation graph.
+
+    Units are in the names. PSDs: ``accel_psd_m2_s3`` white-noise acceleration; ``rot_psd_rad2_s``
+    attitude random walk; ``clock_bias_psd_s2_s`` / ``clock_drift_psd_s2_s3`` receiver clock bias
+    and drift random walks.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+    lag_s: float = Field(10.0, gt=0, description="fixed-lag smoother window")
+    elev_mask_deg: float = Field(15.0, ge=0, lt=90)
+    cn0_mask_dbhz: float = Field(0.0, ge=0)
+    pseudorange_sigma0_m: float = Field(3.0, gt=0)
+    pseudorange_robust: RobustSettings = RobustSettings(kernel=Kernel.CAUCHY, k=2.0)
+    pseudorange_mode: PseudorangeMode = PseudorangeMode.UNDIFFERENCED
+    use_doppler: bool = True
+    doppler_sigma_m_s: float = Field(0.15, gt=0)
+    doppler_robust: RobustSettings = RobustSettings(kernel=Kernel.HUBER, k=1.345)
+    accel_psd_m2_s3: float = Field(1.0, gt=0)
+    rot_psd_rad2_s: float = Field(0.05, gt=0)
+    nonholonomic_sigma_m_s: Optional[float] = Field(None, gt=0, description="None: no constraint "
+                                                    "(a Python CustomFactor: slow in long batches)")
+    clock_bias_psd_s2_s: float = Field(1e-18, gt=0)
+    clock_drift_psd_s2_s3: float = Field(1e-18, gt=0)
+    clock_jump_threshold_s: float = Field(1e-5, gt=0)
+    isam2_iterations: int = Field(2, ge=1, le=20)
+    batch_max_iterations: int = Field(50, ge=1)
+    marginals: bool = True

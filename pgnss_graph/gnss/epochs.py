@@ -1,0 +1,160 @@
+"""GNSS measurement epochs for the estimators (graph, UKF): corrected, weighted, time-aligned.
+
+From code observables and a snapshot solution this builds one :class:`GnssEpoch` per receiver
+epoch:
+
+- Time alignment: receivers that tag epochs with their clock offset (``x.997 s``) are mapped to
+  the nominal grid (the tag rounded to the observation interval) and c (tag - nominal) is taken
+  off their pseudoranges, so the receiver clock is continuous across epochs. Satellite states
+  are unchanged: transmit time = tag - pr / c is the same before and after.
+- Corrections: Klobuchar and Saastamoinen delays at the snapshot position (or the last one
+  known), so the factor sees an already corrected pseudorange (DESIGN 7).
+- Weights: the Herrera et al. variance model of the snapshot solver (``weighting``).
+- Doppler becomes the pseudorange rate -lambda D with its own sigma.
+- With a base station, each rover pseudorange also gets its single difference against the
+  base correction (``dgnss.base_corrections``), for the double-difference factors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..frames import ecef_to_geodetic
+from .atmosphere import (DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA, klobuchar_delay_m,
+                         saastamoinen_delay_m)
+from .constants import C_M_S, F_L1_HZ
+from .observables import CodeObservables
+from .rinex.nav import NavData
+from .spp import SnapshotSolution
+from .time import gps_seconds
+from .weighting import herrera_variance_factor
+
+
+@dataclass
+class GnssEpoch:
+    """Measurements of one epoch (arrays over its n satellites).
+
+    Attributes
+    ----------
+    index : epoch number;  t_s : nominal time, continuous GPS seconds
+    sat, system : (n,) ids and constellation letters
+    pr_m : (n,) pseudorange corrected for atmosphere (and tag offset), metres
+    pr_sigma_m : (n,) its standard deviation
+    sat_pos_ecef_m, sat_vel_ecef_m_s : (n, 3) satellite state at transmit time
+    sat_clk_s, sat_clk_drift_s_s : (n,) satellite clock (incl. group delay) and drift
+    rate_m_s, rate_sigma_m_s : (n,) pseudorange rate from Doppler (NaN: none)
+    wavelength_m : (n,) carrier wavelength of each signal
+    el_rad, az_rad, cn0_dbhz : (n,)
+    spp_ecef_m : (3,) snapshot antenna position (NaN when unavailable)
+    spp_clock_s : constellation -> receiver clock from the snapshot (tag-aligned), seconds
+    sd_m, sd_sigma_m : (n,) rover pseudorange minus base correction (troposphere removed), NaN
+        where the base did not see the satellite; only when a base is used
+    correction_m : (n,) NLOS excess-path corrections already applied to pr_m (0 by default)
+    """
+
+    index: int
+    t_s: float
+    sat: np.ndarray
+    system: np.ndarray
+    pr_m: np.ndarray
+    pr_sigma_m: np.ndarray
+    sat_pos_ecef_m: np.ndarray
+    sat_vel_ecef_m_s: np.ndarray
+    sat_clk_s: np.ndarray
+    sat_clk_drift_s_s: np.ndarray
+    rate_m_s: np.ndarray
+    rate_sigma_m_s: np.ndarray
+    wavelength_m: np.ndarray
+    el_rad: np.ndarray
+    az_rad: np.ndarray
+    cn0_dbhz: np.ndarray
+    spp_ecef_m: np.ndarray
+    spp_clock_s: dict[str, float]
+    sd_m: np.ndarray | None = None
+    sd_sigma_m: np.ndarray | None = None
+    correction_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def n(self) -> int:
+        return int(self.sat.size)
+
+
+def nominal_interval_s(tags_s: np.ndarray) -> float:
+    """The observation interval: the median tag step rounded to 1 ms (0.2 s for x.3999998 tags)."""
+    if tags_s.size < 2:
+        return 1.0
+    d = float(np.median(np.diff(tags_s)))
+    return max(round(d, 3), 1e-3)
+
+
+def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None,
+                 elev_mask_deg: float = 15.0, cn0_mask_dbhz: float = 0.0, sigma0_m: float = 3.0,
+                 doppler_sigma_m_s: float = 0.15, base_corr_m: np.ndarray | None = None,
+                 base_var_m2: np.ndarray | None = None) -> list[GnssEpoch]:
+    """One :class:`GnssEpoch` per receiver epoch (epochs without usable satellites are kept, empty).
+
+    ``base_corr_m``/``base_var_m2`` are per-rover-record base corrections (NaN: none) from
+    :func:`pgnss_graph.gnss.dgnss.dgnss_record_corrections`.
+    """
+    tags = gps_seconds(co.epoch_week, co.epoch_tow_s)
+    interval = nominal_interval_s(tags)
+    nominal = np.round(tags / interval) * interval
+    offset_s = tags - nominal
+    alpha, beta = DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA
+    if nav is not None and nav.iono:
+        alpha, beta = nav.iono.get("GPS", next(iter(nav.iono.values())))
+    # Position for the atmosphere: the snapshot solution, or the last one known.
+    pos = sol.pos_ecef_m.copy()
+    last = None
+    for i in range(pos.shape[0]):
+        if np.isfinite(pos[i]).all():
+            last = pos[i]
+        elif last is not None:
+            pos[i] = last
+    first_ok = np.nonzero(np.isfinite(pos).all(axis=1))[0]
+    if first_ok.size:
+        pos[: first_ok[0]] = pos[first_ok[0]]
+    lat, lon, hgt = ecef_to_geodetic(np.where(np.isfinite(pos), pos, [[6378137.0, 0, 0]]))
+    el, az = sol.rec_el_rad, sol.rec_az_rad
+    ok = co.usable & np.isfinite(el) & (el >= np.deg2rad(elev_mask_deg))
+    if cn0_mask_dbhz > 0:
+        ok &= ~(co.cn0_dbhz < cn0_mask_dbhz)
+    ep = co.epoch
+    iono = np.zeros(co.pr_m.size)
+    trop = np.zeros(co.pr_m.size)
+    idx = np.nonzero(ok)[0]
+    if idx.size:
+        scale = (co.wavelength_m[idx] / (C_M_S / F_L1_HZ)) ** 2
+        iono[idx] = scale * klobuchar_delay_m(lat[ep[idx]], lon[ep[idx]], az[idx], el[idx],
+                                              co.epoch_tow_s[ep[idx]], alpha, beta)
+        trop[idx] = saastamoinen_delay_m(lat[ep[idx]], hgt[ep[idx]], el[idx])
+    q = herrera_variance_factor(np.where(np.isfinite(el), el, np.pi / 2), co.cn0_dbhz)
+    pr = co.pr_m - C_M_S * offset_s[ep] - iono - trop
+    rate = -co.wavelength_m * co.doppler_hz
+    rate_sigma = np.clip(doppler_sigma_m_s * np.sqrt(q), doppler_sigma_m_s, 50 * doppler_sigma_m_s)
+    sd = sd_sig = None
+    if base_corr_m is not None:
+        sd = pr + iono - base_corr_m  # the base correction carries the ionosphere: keep it in
+        sd_sig = np.sqrt(sigma0_m**2 * q + base_var_m2)
+    systems = sol.clock_systems
+    clk_s = {s: np.where(np.isfinite(sol.clock_m[:, j]), sol.clock_m[:, j] / C_M_S - offset_s, np.nan)
+             for j, s in enumerate(systems)}
+    starts = np.searchsorted(ep, np.arange(co.n_epochs + 1))
+    out = []
+    for e in range(co.n_epochs):
+        a, b = starts[e], starts[e + 1]
+        m = np.nonzero(ok[a:b])[0] + a
+        out.append(GnssEpoch(
+            index=e, t_s=float(nominal[e]), sat=co.sat[m], system=co.system[m], pr_m=pr[m],
+            pr_sigma_m=sigma0_m * np.sqrt(q[m]), sat_pos_ecef_m=co.sat_pos_ecef_m[m],
+            sat_vel_ecef_m_s=co.sat_vel_ecef_m_s[m], sat_clk_s=co.sat_clk_s[m],
+            sat_clk_drift_s_s=co.sat_clk_drift_s_s[m], rate_m_s=rate[m], rate_sigma_m_s=rate_sigma[m],
+            wavelength_m=co.wavelength_m[m],
+            el_rad=el[m], az_rad=az[m], cn0_dbhz=co.cn0_dbhz[m],
+            spp_ecef_m=sol.pos_ecef_m[e].copy(),
+            spp_clock_s={s: float(clk_s[s][e]) for s in systems},
+            sd_m=None if sd is None else sd[m], sd_sigma_m=None if sd_sig is None else sd_sig[m],
+            correction_m=np.zeros(m.size)))
+    return out

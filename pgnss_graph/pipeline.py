@@ -1,0 +1,314 @@
+"""``pgnss run``: the main job, as a small pipeline that reads like its data flow.
+
+    dataset -> snapshot solutions (ls, wls, dgnss) -> GNSS epochs -> graph (batch, fixed-lag)
+            -> errors against ground truth -> run folder (config, metrics, report, plots, tracks)
+
+Every estimator is run on the same measurements; the fixed-lag smoother is the streaming object
+a live system would use, fed epoch by epoch. A method that fails is reported, the others still
+run, and the run is marked incomplete (exit code 1).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import yaml
+
+from . import __version__
+from .config import DatasetKind, Method, RunConfig
+from .errors import PgnssError, SolverError
+from .estimators.batch import solve_batch
+from .estimators.fixed_lag import run_fixed_lag
+from .estimators.result import TrajectoryEstimate
+from .estimators.settings import PseudorangeMode
+from .evaluation.metrics import ErrorStats, MatchedErrors, error_stats, match
+from .evaluation.trajectory_io import Trajectory, read_trajectory
+from .frames import EnuFrame
+from .gnss.dgnss import dgnss, record_corrections
+from .gnss.epochs import build_epochs
+from .gnss.observables import code_observables
+from .gnss.rinex import read_navs, read_obs
+from .gnss.spp import Method as SppMethod
+from .gnss.spp import SnapshotSolution, SppConfig, solve_snapshot
+from .gnss.pipeline import check_nav_coverage
+from .io.solution_files import atomic_write, write_solution_csv
+
+log = logging.getLogger("pgnss_graph.run")
+Progress = Callable[[str, float], None]
+
+
+@dataclass
+class DatasetBundle:
+    """Everything a run reads: observations, navigation, base, truth, frames, map."""
+
+    name: str
+    rover_path: Path
+    rover: object
+    nav: object
+    base: object | None
+    base_pos_ecef_m: np.ndarray | None
+    truth: Trajectory | None
+    truth_label: str
+    systems: str
+    lever_arm_m: np.ndarray
+    frame: EnuFrame | None
+    footprints_xy: list[np.ndarray] = field(default_factory=list)
+    sim_dir: Path | None = None
+
+
+@dataclass
+class MethodResult:
+    name: str
+    t_s: np.ndarray
+    ecef_m: np.ndarray
+    available: np.ndarray
+    runtime_s: float
+    latency_s: np.ndarray | None = None
+    quat_xyzw: np.ndarray | None = None
+    n_sat: np.ndarray | None = None
+    hdop: np.ndarray | None = None
+    status_word: str = "fix"
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    stats: dict[str, ErrorStats]
+    errors: dict[str, str]
+    metrics: dict
+
+    @property
+    def complete(self) -> bool:
+        return not self.errors
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("PGNSS_CACHE_DIR", Path.home() / ".cache" / "pgnss_graph"))
+
+
+def simulated_dataset(scenario_path: Path, progress: Progress) -> Path:
+    """The scenario's data set, simulated once and reused (keyed by the resolved scenario)."""
+    from .sim.scenario import load_scenario, scenario_to_yaml
+    from .sim.simulate import simulate
+
+    sc = load_scenario(scenario_path)
+    key = hashlib.sha256((scenario_to_yaml(sc) + __version__).encode()).hexdigest()[:12]
+    d = cache_dir() / "sim" / f"{sc.name}-{key}"
+    if (d / "summary.json").exists():
+        log.info("reusing the simulated data set in %s", d)
+        return d
+    d.parent.mkdir(parents=True, exist_ok=True)
+    simulate(sc, d, lambda stage, f: progress(f"simulate: {stage}", f))
+    return d
+
+
+def load_dataset(cfg: RunConfig, progress: Progress) -> DatasetBundle:
+    ds = cfg.dataset
+    if ds.kind == DatasetKind.SIMULATED:
+        d = simulated_dataset(ds.scenario, progress)
+        frames = yaml.safe_load((d / "frames.yaml").read_text())
+        o = frames["enu_origin"]
+        frame = EnuFrame.at_geodetic(np.deg2rad(o["lat_deg"]), np.deg2rad(o["lon_deg"]), o["height_m"])
+        from .citymodel.footprints import read_geojson
+
+        fps = [f.xy_m for f in read_geojson(d / "city.geojson", frame)]
+        return DatasetBundle(
+            name=cfg.run_name, rover_path=d / "rover.obs", rover=read_obs(d / "rover.obs"),
+            nav=read_navs([d / "nav.rnx"]), base=read_obs(d / "base.obs"),
+            base_pos_ecef_m=np.array(frames["base_antenna_ecef_m"]),
+            truth=read_trajectory(d / "truth.csv"), truth_label="simulator truth",
+            systems="GC", lever_arm_m=np.array(frames["antenna_lever_arm_body_m"]), frame=frame,
+            footprints_xy=fps, sim_dir=d)
+    rover = read_obs(ds.rover_obs)
+    nav = read_navs(ds.nav)
+    base = read_obs(ds.base_obs) if ds.base_obs else None
+    bpos = (np.array(ds.base_pos_ecef_m) if ds.base_pos_ecef_m is not None
+            else (base.header.approx_pos_ecef_m if base is not None else None))
+    if base is not None and bpos is None:
+        raise PgnssError(f"{ds.base_obs}: no APPROX POSITION XYZ; give dataset.base_pos_ecef_m")
+    truth = read_trajectory(ds.truth) if ds.truth else None
+    return DatasetBundle(cfg.run_name, ds.rover_obs, rover, nav, base, bpos, truth, ds.truth_label,
+                         ds.systems, np.array(ds.lever_arm_m), None)
+
+
+class RunPipeline:
+    """Run every configured method on one dataset and write the run folder."""
+
+    def __init__(self, cfg: RunConfig, out_dir: str | Path, progress: Progress | None = None) -> None:
+        self.cfg = cfg
+        self.out = Path(out_dir)
+        self.progress = progress or (lambda stage, f: None)
+
+    def run(self) -> RunResult:
+        cfg = self.cfg
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "config.yaml").write_text(yaml.safe_dump(cfg.resolved(), sort_keys=False))
+        errors: dict[str, str] = {}
+        results: dict[str, MethodResult] = {}
+        self.progress("reading data", 0.0)
+        data = load_dataset(cfg, self.progress)
+        rc = code_observables(data.rover, data.nav, data.systems)
+        check_nav_coverage(data.rover, data.nav, rc)
+        bc = code_observables(data.base, data.nav, data.systems) if data.base is not None else None
+        spp_cfg = dict(elev_mask_deg=cfg.snapshot.elev_mask_deg, cn0_mask_dbhz=cfg.snapshot.cn0_mask_dbhz,
+                       sigma0_m=cfg.snapshot.sigma0_m)
+        x0 = data.rover.header.approx_pos_ecef_m
+        wls_sol: SnapshotSolution | None = None
+        for m in (Method.LS, Method.WLS, Method.DGNSS):
+            if m not in cfg.methods and not (m == Method.WLS and _needs_wls(cfg)):
+                continue
+            if m == Method.DGNSS and bc is None:
+                errors[m.value] = "no base station in this dataset"
+                continue
+            self.progress(f"snapshot {m.value}", 0.0)
+            t0 = time.perf_counter()
+            scfg = SppConfig.for_method(SppMethod(m.value), **spp_cfg)
+            if m == Method.DGNSS:
+                sol = dgnss(rc, bc, data.base_pos_ecef_m, scfg, data.nav, x0_ecef_m=x0)
+            else:
+                sol = solve_snapshot(rc, scfg, data.nav, x0_ecef_m=x0, method=m.value)
+            if m == Method.WLS:
+                wls_sol = sol
+            if m in cfg.methods:
+                results[m.value] = MethodResult(m.value, sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m,
+                                                sol.available, time.perf_counter() - t0,
+                                                n_sat=sol.n_sat, hdop=sol.hdop,
+                                                status_word="dgnss" if m == Method.DGNSS else "fix")
+        frame = data.frame
+        if frame is None and wls_sol is not None and np.any(wls_sol.available):
+            frame = EnuFrame.at(wls_sol.pos_ecef_m[np.nonzero(wls_sol.available)[0][0]])
+        graph_methods = [m for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG) if m in cfg.methods]
+        if graph_methods:
+            if wls_sol is None or not np.any(wls_sol.available):
+                for m in graph_methods:
+                    errors[m.value] = "no epoch has a snapshot fix to initialise the graph from"
+            else:
+                epochs = self._epochs(rc, bc, wls_sol, data)
+                for m in graph_methods:
+                    try:
+                        results[m.value] = self._graph(m, epochs, wls_sol, data, frame)
+                    except SolverError as exc:
+                        errors[m.value] = str(exc)
+                        log.error("%s: %s", m.value, exc)
+        return self._write(data, results, errors, frame)
+
+    def _epochs(self, rc, bc, wls_sol, data):
+        g = self.cfg.graph
+        corr = var = None
+        if g.pseudorange_mode == PseudorangeMode.DOUBLE_DIFFERENCE:
+            if bc is None:
+                raise PgnssError("graph.pseudorange_mode double_difference needs a base station")
+            corr, var, _ = record_corrections(rc, bc, data.base_pos_ecef_m,
+                                              SppConfig(elev_mask_deg=g.elev_mask_deg, iono=False))
+        return build_epochs(rc, wls_sol, data.nav, g.elev_mask_deg, g.cn0_mask_dbhz,
+                            g.pseudorange_sigma0_m, g.doppler_sigma_m_s, corr, var)
+
+    def _graph(self, m: Method, epochs, wls_sol: SnapshotSolution, data: DatasetBundle,
+               frame: EnuFrame) -> MethodResult:
+        systems = wls_sol.clock_systems
+        g = self.cfg.graph
+        self.progress(m.value, 0.0)
+        if m == Method.FGO_BATCH:
+            est = solve_batch(epochs, g, frame, data.lever_arm_m, systems)
+        else:
+            est = run_fixed_lag(epochs, g, frame, data.lever_arm_m, systems,
+                                progress=lambda f: self.progress(m.value, f))
+        return _graph_result(m.value, est, g.pseudorange_mode, epochs)
+
+    def _write(self, data: DatasetBundle, results: dict[str, MethodResult], errors: dict[str, str],
+               frame: EnuFrame | None) -> RunResult:
+        out = self.out
+        (out / "trajectories").mkdir(exist_ok=True)
+        stats: dict[str, ErrorStats] = {}
+        matched: dict[str, MatchedErrors] = {}
+        methods_json = {}
+        for name, r in results.items():
+            week = np.floor(r.t_s / 604800.0).astype(int)
+            tow = r.t_s - week * 604800.0
+            status = np.where(r.available, r.status_word, "unavailable")
+            write_solution_csv(out / "trajectories" / f"{name}.csv", week, tow, status, r.ecef_m,
+                               r.n_sat if r.n_sat is not None else np.zeros(r.t_s.size, int),
+                               r.hdop if r.hdop is not None else np.full(r.t_s.size, np.nan))
+            if frame is not None:
+                _write_tum(out / "trajectories" / f"{name}.tum", r, frame)
+            entry = {"runtime_s": round(r.runtime_s, 4),
+                     "epoch_latency_p95_ms": (round(float(np.nanpercentile(r.latency_s, 95)) * 1e3, 3)
+                                              if r.latency_s is not None and np.isfinite(r.latency_s).any()
+                                              else None)}
+            if data.truth is not None:
+                mm = match(Trajectory(r.t_s, r.ecef_m, r.available), data.truth)
+                st = error_stats(mm)
+                stats[name], matched[name] = st, mm
+                entry.update({k: _round(getattr(st, k)) for k in (
+                    "h_mean_m", "h_std_m", "h_rms_m", "h_p50_m", "h_p95_m", "h_max_m", "v_rms_m",
+                    "availability")})
+                entry["n_epochs"] = st.n_epochs
+            else:
+                entry["availability"] = round(float(np.mean(r.available)), 4)
+                entry["n_epochs"] = int(r.t_s.size)
+            methods_json[name] = entry
+        metrics = {"dataset": data.name, "truth": data.truth_label if data.truth is not None else None,
+                   "complete": not errors, "errors": errors, "methods": methods_json, "nlos": None,
+                   "pgnss_graph": __version__}
+        with atomic_write(out / "metrics.json") as f:
+            json.dump(metrics, f, indent=2)
+        plots = []
+        if self.cfg.plots and matched:
+            plots = self._plots(data, results, matched, frame)
+        from .evaluation.report import write_report
+
+        write_report(out / "report.md", data.name, metrics, stats, plots, data.truth_label)
+        return RunResult(out, stats, errors, metrics)
+
+    def _plots(self, data, results, matched, frame) -> list[Path]:
+        from .evaluation.plots import error_cdf, error_over_time, trajectories_over_map
+
+        pdir = self.out / "plots"
+        pdir.mkdir(exist_ok=True)
+        paths = [error_over_time(matched, pdir / "error_over_time.png", f"{data.name}: horizontal error"),
+                 error_cdf(matched, pdir / "error_cdf.png", f"{data.name}: error CDF")]
+        if frame is not None:
+            tracks = {n: frame.to_enu(r.ecef_m[r.available]) for n, r in results.items()}
+            truth_enu = frame.to_enu(data.truth.pos_ecef_m[data.truth.available]) if data.truth is not None else None
+            paths.append(trajectories_over_map(tracks, pdir / "trajectories.png", data.footprints_xy,
+                                               truth_enu, f"{data.name}: trajectories"))
+        return paths
+
+
+def _needs_wls(cfg: RunConfig) -> bool:
+    return any(m in cfg.methods for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG))
+
+
+def _graph_result(name: str, est: TrajectoryEstimate, mode: PseudorangeMode, epochs) -> MethodResult:
+    t = est.t_s.copy()
+    if mode == PseudorangeMode.UNDIFFERENCED and est.clocks_s:
+        # The state's time is the receiver's: true time = nominal tag - receiver clock.
+        t = t - next(iter(est.clocks_s.values()))
+    n_sat = np.array([e.n for e in epochs])[: t.size]
+    return MethodResult(name, t, est.antenna_ecef_m, est.available, est.runtime_s, est.latency_s,
+                        est.quat_xyzw, n_sat=n_sat)
+
+
+def _write_tum(path: Path, r: MethodResult, frame: EnuFrame) -> None:
+    enu = frame.to_enu(r.ecef_m)
+    q = r.quat_xyzw if r.quat_xyzw is not None else np.tile([0.0, 0.0, 0.0, 1.0], (r.t_s.size, 1))
+    with atomic_write(path) as f:
+        o = frame.origin_ecef_m
+        f.write(f"# t_gps_s x y z qx qy qz qw: antenna position in ENU of ECEF origin "
+                f"{o[0]:.3f} {o[1]:.3f} {o[2]:.3f}\n")
+        for i in np.nonzero(r.available)[0]:
+            qq = q[i] if np.isfinite(q[i]).all() else (0.0, 0.0, 0.0, 1.0)
+            f.write(f"{r.t_s[i]:.4f} {enu[i, 0]:.4f} {enu[i, 1]:.4f} {enu[i, 2]:.4f} "
+                    f"{qq[0]:.8f} {qq[1]:.8f} {qq[2]:.8f} {qq[3]:.8f}\n")
+
+
+def _round(v: float) -> float | None:
+    return None if v is None or not np.isfinite(v) else round(float(v), 4)
