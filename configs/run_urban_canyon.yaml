@@ -5,4 +5,4 @@ dataset:
   scenario: urban_canyon.yaml
 methods: [ls, wls, dgnss, fgo_batch, fgo_fixed_lag]
 graph:
-  lag_s: 10.0
+  lag_s: 20.0

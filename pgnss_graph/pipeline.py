@@ -76,6 +76,7 @@ class MethodResult:
     n_sat: np.ndarray | None = None
     hdop: np.ndarray | None = None
     status_word: str = "fix"
+    filter_result: "MethodResult | None" = None
 
 
 @dataclass
@@ -195,6 +196,9 @@ class RunPipeline:
                 for m in graph_methods:
                     try:
                         results[m.value] = self._graph(m, epochs, wls_sol, data, frame)
+                        filt = results[m.value].filter_result
+                        if filt is not None:
+                            results[filt.name] = filt
                     except SolverError as exc:
                         errors[m.value] = str(exc)
                         log.error("%s: %s", m.value, exc)
@@ -293,8 +297,10 @@ def _graph_result(name: str, est: TrajectoryEstimate, mode: PseudorangeMode, epo
         # The state's time is the receiver's: true time = nominal tag - receiver clock.
         t = t - next(iter(est.clocks_s.values()))
     n_sat = np.array([e.n for e in epochs])[: t.size]
+    filt = est.info.get("filter")
     return MethodResult(name, t, est.antenna_ecef_m, est.available, est.runtime_s, est.latency_s,
-                        est.quat_xyzw, n_sat=n_sat)
+                        est.quat_xyzw, n_sat=n_sat,
+                        filter_result=None if filt is None else _graph_result(filt.method, filt, mode, epochs))
 
 
 def _write_tum(path: Path, r: MethodResult, frame: EnuFrame) -> None:

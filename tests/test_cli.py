@@ -27,12 +27,14 @@ def test_spp_writes_csv_and_pos_and_evaluates(tmp_path):
     r = pgnss("spp", d / "07590920.05o", d / "07590920.05n", "--systems", "G", "--out", out,
               "--pos", pos, "--truth", "-3976219.5082,3382372.5671,3652512.9849")
     assert r.returncode == 0, r.stderr
-    assert "120 epochs, 120 with a solution" in r.stdout and "H mean" in r.stdout
+    assert "120 epochs, 115 with a solution" in r.stdout and "H mean" in r.stdout
+    assert "unavailable: 5 x GDOP above 30" in r.stdout
     lines = out.read_text().splitlines()
     assert lines[0] == "gps_week,tow_s,status,x_m,y_m,z_m,lat_deg,lon_deg,height_m,n_sat,hdop"
-    assert len(lines) == 121 and all(",fix," in ln for ln in lines[1:])
+    assert len(lines) == 121 and sum(",fix," in ln for ln in lines[1:]) == 115
+    assert all(ln.split(",")[3] == "" for ln in lines[1:] if ",unavailable," in ln)
     a, b = read_trajectory(out), read_trajectory(pos)
-    assert np.allclose(a.pos_ecef_m, b.pos_ecef_m, atol=1e-3)
+    assert np.allclose(a.pos_ecef_m[a.available], b.pos_ecef_m, atol=1e-3)
     r = pgnss("eval", out, "35.16117,139.61345,0", "--out", tmp_path / "e.json")
     assert r.returncode == 0 and (tmp_path / "e.json").exists()
 
@@ -43,7 +45,7 @@ def test_dgnss_command(tmp_path):
     r = pgnss("spp", d / "07590920.05o", d / "07590920.05n", "--base", d / "30400920.05o",
               "--out", tmp_path / "dg.csv")
     assert r.returncode == 0, r.stderr
-    assert "dgnss: 120 epochs" in r.stdout
+    assert "dgnss: 120 epochs, 115 with a solution" in r.stdout
     assert ",dgnss," in (tmp_path / "dg.csv").read_text()
 
 

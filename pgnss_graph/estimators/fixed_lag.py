@@ -2,7 +2,10 @@
 
 ``FixedLagEstimator.process(epoch)`` takes the next GNSS epoch (in time order, optionally with
 extra factors for that epoch: LiDAR odometry, city-model priors, IMU), updates the smoother and
-returns the current estimate of that epoch: what a live system would output. ``pgnss run``
+returns the current estimate of that epoch: what a live system would output at once. Each state
+keeps being refined while it is in the window; its estimate when it leaves (``lag_s`` later) is
+the fixed-lag smoothed one. ``pgnss run`` reports that as ``fgo_fixed_lag`` and the zero-delay
+output as ``fgo_fixed_lag_filter``. ``pgnss run``
 replays a data set through this same object. Keys older than ``lag_s`` are marginalised by
 GTSAM's ``IncrementalFixedLagSmoother``; clock keys get their own relinearisation thresholds
 (their values are seconds, far below the default threshold).
@@ -57,7 +60,9 @@ class FixedLagEstimator:
         self.last: EpochEstimate | None = None
         self._last_t: float | None = None
         self._clock_chain: list[tuple[int, float, dict[str, float]]] = []
-        self.history: list[EpochEstimate] = []
+        self.history: list[EpochEstimate] = []  # the estimate of each epoch right after it came
+        self.smoothed: dict[int, EpochEstimate] = {}  # ... and once it left the window (lag_s later)
+        self._window: list[tuple[int, float]] = []
 
     def _guess(self, ep: GnssEpoch, dt: float) -> tuple[StateGuess, bool]:
         """Prediction from the last estimate; a clock jump seen in the snapshot resets the clock."""
@@ -122,18 +127,29 @@ class FixedLagEstimator:
         out = EpochEstimate(k, ep.t_s, pose, np.asarray(est.atPoint3(K.V(k))), clocks, float(drift),
                             time.perf_counter() - t0)
         self._clock_chain = (self._clock_chain + [(k, ep.t_s, dict(clocks))])[-2:]
+        # Keep the newest estimate of every state still in the window: when a state leaves
+        # it, what remains is its fixed-lag smoothed estimate.
+        self._window.append((k, ep.t_s))
+        self._window = [(j, t) for j, t in self._window if est.exists(K.X(j))]
+        for j, t in self._window:
+            self.smoothed[j] = EpochEstimate(j, t, est.atPose3(K.X(j)), np.asarray(est.atPoint3(K.V(j))),
+                                             {s: est.atDouble(K.C(s, j)) for s in b.systems},
+                                             0.0, float("nan"))
         self.last = out
         self._last_t = ep.t_s
         self.history.append(out)
         return out
 
-    def trajectory(self, frame: EnuFrame, lever_arm_m: np.ndarray, method: str = "fgo_fixed_lag") -> TrajectoryEstimate:
-        """The online estimates collected so far (each as output right after its epoch)."""
-        h = self.history
+    def trajectory(self, frame: EnuFrame, lever_arm_m: np.ndarray, method: str = "fgo_fixed_lag",
+                   smoothed: bool = True) -> TrajectoryEstimate:
+        """Estimates so far: fixed-lag smoothed (each state as it left the window, or the latest
+        for those still in it) or, with ``smoothed=False``, each as output right after its epoch
+        (zero delay). Latencies are the per-epoch processing times either way."""
+        h = [self.smoothed.get(e.k, e) for e in self.history] if smoothed else self.history
         est = TrajectoryEstimate.from_poses(
             np.array([e.t_s for e in h]), [e.pose for e in h], np.array([e.vel_enu for e in h]),
             {s: np.array([e.clocks_s[s] for e in h]) for s in self.builder.systems}, frame, lever_arm_m,
-            latency=np.array([e.latency_s for e in h]), method=method)
+            latency=np.array([e.latency_s for e in self.history]), method=method)
         est.runtime_s = float(np.sum(est.latency_s))
         return est
 
@@ -149,4 +165,6 @@ def run_fixed_lag(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFr
         est.process(ep, extra(k) if extra is not None else None)
         if progress is not None:
             progress(k / len(epochs))
-    return est.trajectory(frame, lever_arm_m, method)
+    out = est.trajectory(frame, lever_arm_m, method)
+    out.info["filter"] = est.trajectory(frame, lever_arm_m, method + "_filter", smoothed=False)
+    return out

@@ -30,7 +30,7 @@ class GraphSettings(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid")
-    lag_s: float = Field(10.0, gt=0, description="fixed-lag smoother window")
+    lag_s: float = Field(20.0, gt=0, description="fixed-lag smoother window")
     elev_mask_deg: float = Field(15.0, ge=0, lt=90)
     cn0_mask_dbhz: float = Field(0.0, ge=0)
     pseudorange_sigma0_m: float = Field(3.0, gt=0)

@@ -71,6 +71,7 @@ class SppConfig:
     fde_max_exclusions : at most this many records excluded per epoch
     max_iterations : Gauss-Newton iterations per solve
     max_height_m : solutions higher or lower (|h|) than this are rejected as diverged
+    max_gdop : solutions with a larger geometric DOP are rejected (RTKLIB's default, 30)
     robust : 'none', 'huber' or 'cauchy' M-estimator before FDE (reweights every iteration)
     robust_k : tuning constant on the standardised residual (Cauchy 2.385 and Huber 1.345 give
         95 % efficiency for Gaussian noise)
@@ -88,6 +89,7 @@ class SppConfig:
     fde_max_exclusions: int = 6
     max_iterations: int = 10
     max_height_m: float = 100_000.0
+    max_gdop: float = 30.0
     robust: str = "cauchy"
     robust_k: float = 2.385
     robust_iterations: int = 8
@@ -460,8 +462,17 @@ def solve_snapshot(co: CodeObservables, cfg: SppConfig, nav: NavData | None = No
         q_enu = r @ qu[e, :3, :3] @ r.T
         hdop[e] = np.sqrt(q_enu[0, 0] + q_enu[1, 1])
         vdop[e] = np.sqrt(q_enu[2, 2])
+    weak = available & ~(gdop <= cfg.max_gdop)
+    for e in np.nonzero(weak)[0]:
+        reason[e] = f"GDOP above {cfg.max_gdop:.0f} ({gdop[e]:.0f})"
+    available &= ~weak
+    pos[weak] = np.nan
+    clk[weak] = np.nan
+    cov[weak] = np.nan
     gdop[~available] = np.nan
     pdop[~available] = np.nan
+    hdop[~available] = np.nan
+    vdop[~available] = np.nan
 
     # Solution time: the tag corrected by the receiver clock of the first system used.
     first_clk = np.full(p.n_ep, np.nan)

@@ -34,7 +34,8 @@ def test_gsi_rinex2_baseline_beats_single_point():
     dg = _stats(snapshot_from_files(d / "07590920.05o", navs, method="dgnss",
                                     base_obs_path=d / "30400920.05o"), truth)
     sp = _stats(snapshot_from_files(d / "07590920.05o", navs, method="wls"), truth)
-    assert dg.availability == 1.0 and dg.h_mean_m <= 0.5
+    # The last five epochs have five satellites and GDOP > 30: rejected, as RTKLIB does (115/120).
+    assert dg.availability >= 0.95 and dg.h_mean_m <= 0.5
     assert dg.h_mean_m < sp.h_mean_m
 
 

@@ -111,7 +111,7 @@ def test_gsi_single_point_open_sky():
     sol = run.solution
     est = Trajectory(sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m, sol.available)
     stats = evaluate(est, read_trajectory("-3976219.5082,3382372.5671,3652512.9849"))
-    assert stats.availability == 1.0 and stats.h_mean_m <= 1.0
+    assert stats.availability >= 0.95 and stats.h_mean_m <= 1.0  # GDOP > 30 at the end (RTKLIB: 115/120)
 
 
 @pytest.mark.realdata
