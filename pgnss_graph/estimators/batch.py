@@ -37,6 +37,7 @@ def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
         values.insert(sd_vals)
         prev = None if (k == 0 or jumps[k]) else (k - 1, epochs[k - 1].t_s)
         graph.push_back(builder.measurement_factors(ep, k, guesses[k], prev))
+        graph.push_back(builder.weak_clock_priors(k, guesses[k]))
         if k == 0:
             graph.push_back(builder.prior_factors(0, guesses[0]))
         else:

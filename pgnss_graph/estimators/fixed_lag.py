@@ -107,6 +107,7 @@ class FixedLagEstimator:
         values.insert(sd_vals)
         prev = None if (k == 0 or jump) else (k - 1, self._last_t)
         graph.push_back(b.measurement_factors(ep, k, guess, prev))
+        graph.push_back(b.weak_clock_priors(k, guess))
         if extra is not None:
             graph.push_back(extra)
         stamps = {key: ep.t_s for key in values.keys()}

@@ -145,6 +145,19 @@ class GnssGraphBuilder:
                                       gtsam.noiseModel.Isotropic.Sigma(3, 10.0)))
         return g
 
+    def weak_clock_priors(self, k: int, guess: StateGuess) -> gtsam.NonlinearFactorGraph:
+        """Negligible priors on each clock, so that a constellation without measurements for a
+        while leaves no indeterminate variable behind: 10 ms (3,000 km) when pseudoranges fix
+        the clocks; 1 us when single differences do and the clocks only carry the drift for
+        the Doppler factors (their absolute value is then arbitrary, and a prior that weak
+        would leave the system numerically indeterminate)."""
+        sigma_s = 1e-6 if self.use_sd else 1e-2
+        g = gtsam.NonlinearFactorGraph()
+        for sy in self.systems:
+            g.add(gtsam.PriorFactorDouble(K.C(sy, k), guess.clocks_s[sy],
+                                          gtsam.noiseModel.Isotropic.Sigma(1, sigma_s)))
+        return g
+
     def values(self, k: int, guess: StateGuess) -> gtsam.Values:
         v = gtsam.Values()
         v.insert(K.X(k), guess.pose)
