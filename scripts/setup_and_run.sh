@@ -14,14 +14,6 @@ fi
 .venv/bin/python -c "from pgnss_graph._open3d import open3d; open3d()" \
     || { echo "error: Open3D does not import in .venv" >&2; exit 1; }
 
-# Main job. Until `pgnss run` exists it is the single-point solution of the real Hong Kong
-# urban-canyon sample (GPS + BeiDou), evaluated against its ground truth.
-DATA=../shared/data/hk-tst-20190428
-if [ -d "$DATA" ]; then
-    mkdir -p results
-    .venv/bin/pgnss spp "$DATA/COM3_190428_124409.obs" "$DATA/hksc1180.19n" "$DATA/hksc1180.19b" \
-        --systems G,C --out results/hk_tst_wls.csv --pos results/hk_tst_wls.pos \
-        --truth "$DATA/groundTruth_TST.csv"
-else
-    echo "sample data $DATA not found: installed, main job skipped"
-fi
+# Main job: every estimator on the built-in urban-canyon scenario (simulated once, then cached
+# in ~/.cache/pgnss_graph), evaluated against its truth; the run folder is results/urban_canyon.
+.venv/bin/pgnss run --out results/urban_canyon

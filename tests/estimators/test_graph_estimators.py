@@ -7,62 +7,15 @@ from pgnss_graph.errors import SolverError
 from pgnss_graph.estimators.batch import solve_batch
 from pgnss_graph.estimators.fixed_lag import FixedLagEstimator, run_fixed_lag
 from pgnss_graph.estimators.settings import GraphSettings
-from pgnss_graph.frames import EnuFrame, geodetic_to_ecef
-from pgnss_graph.gnss.constants import C_M_S
-from pgnss_graph.gnss.epochs import GnssEpoch, nominal_interval_s
-from pgnss_graph.gnss.geometry import geometric_range_m
+from pgnss_graph.gnss.epochs import nominal_interval_s
+from pgnss_graph.sim.synthetic_gnss import FRAME as SYN_FRAME
+from pgnss_graph.sim.synthetic_gnss import LEVER_ARM_M, synthetic_epochs
 
-FRAME = EnuFrame.at(geodetic_to_ecef(np.deg2rad(22.3), np.deg2rad(114.17), 5.0))
-LEVER = np.array([-0.3, 0.0, 1.45])
-AZEL = [(0, 80), (60, 40), (130, 25), (200, 55), (290, 30), (20, 35), (170, 60), (250, 20), (330, 65)]
-SYS = ["G"] * 5 + ["C"] * 4
+FRAME, LEVER = SYN_FRAME, LEVER_ARM_M
 
 
-def truth(t):
-    """Body origin: 8 m/s east, then turning north; yaw along the velocity."""
-    x = 8.0 * t
-    y = np.where(t > 20, 0.2 * (t - 20) ** 2, 0.0)
-    vx = np.full_like(t, 8.0)
-    vy = np.where(t > 20, 0.4 * (t - 20), 0.0)
-    return np.column_stack([x, y, np.full_like(t, 0.5)]), np.column_stack([vx, vy, 0 * t])
-
-
-def make_epochs(n=40, sigma=0.0, seed=0, t0=1.4e9):
-    rng = np.random.default_rng(seed)
-    t = np.arange(n, dtype=float)
-    pos, vel = truth(t)
-    clk = {"G": 1e-4 + 2e-8 * t, "C": 1e-4 + 3e-8 + 2e-8 * t}
-    eps = []
-    for k in range(n):
-        yaw = np.arctan2(vel[k, 1], vel[k, 0])
-        r = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
-        ant_enu = pos[k] + r @ LEVER
-        ant = FRAME.to_ecef(ant_enu)
-        sats, svel = [], []
-        for az, el in AZEL:
-            a, h = np.deg2rad(az + 0.2 * k), np.deg2rad(el)
-            d = np.array([np.sin(a) * np.cos(h), np.cos(a) * np.cos(h), np.sin(h)])
-            sats.append(FRAME.to_ecef(ant_enu + 2.05e7 * d))
-            svel.append(FRAME.R_enu_ecef.T @ np.array([2000.0, -1000.0, 500.0]) * (1 if az < 180 else -1))
-        sats, svel = np.array(sats), np.array(svel)
-        rng_m, los = geometric_range_m(sats, ant)
-        c = np.array([clk[s][k] for s in SYS])
-        sat_clk = np.full(len(SYS), 5e-5)
-        pr = rng_m + C_M_S * (c - sat_clk) + sigma * rng.standard_normal(len(SYS))
-        v_ant = FRAME.R_enu_ecef.T @ vel[k]
-        rate = np.einsum("ij,ij->i", los, svel - v_ant) + C_M_S * 2e-8 + 0.05 * sigma * rng.standard_normal(len(SYS))
-        eps.append(GnssEpoch(
-            index=k, t_s=t0 + t[k], sat=np.array([f"{s}{i:02d}" for i, s in enumerate(SYS)]),
-            system=np.array(SYS), pr_m=pr, pr_sigma_m=np.full(len(SYS), max(sigma, 0.5)),
-            sat_pos_ecef_m=sats, sat_vel_ecef_m_s=svel, sat_clk_s=sat_clk, sat_clk_drift_s_s=np.zeros(len(SYS)),
-            rate_m_s=rate, rate_sigma_m_s=np.full(len(SYS), 0.1), wavelength_m=np.full(len(SYS), 0.19),
-            el_rad=np.full(len(SYS), 0.7), az_rad=np.zeros(len(SYS)), cn0_dbhz=np.full(len(SYS), 45.0),
-            spp_ecef_m=ant + rng.normal(0, 5.0, 3), spp_clock_s={"G": clk["G"][k], "C": clk["C"][k]},
-            correction_m=np.zeros(len(SYS))))
-    truth_ant = np.array([FRAME.to_ecef(pos[k] + np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0],
-                                                            [0, 0, 1]]) @ LEVER)
-                          for k, y in enumerate(np.arctan2(vel[:, 1], vel[:, 0]))])
-    return eps, truth_ant
+def make_epochs(n=40, sigma=0.0, seed=0):
+    return synthetic_epochs(n, sigma, seed)
 
 
 SETTINGS = GraphSettings(marginals=True)

@@ -1,0 +1,123 @@
+"""``pgnss run``: the run folder, its metrics and report, failures, bad configurations."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from pgnss_graph.config import load_run_config
+from pgnss_graph.errors import ConfigError, SolverError
+from pgnss_graph.evaluation.trajectory_io import read_trajectory
+from pgnss_graph.pipeline import RunPipeline
+
+METRIC_KEYS = {"h_mean_m", "h_std_m", "h_rms_m", "h_p50_m", "h_p95_m", "h_max_m", "v_rms_m",
+               "availability", "n_epochs", "runtime_s", "epoch_latency_p95_ms"}
+
+
+@pytest.fixture
+def tiny_run_config(tmp_path, monkeypatch):
+    monkeypatch.setenv("PGNSS_CACHE_DIR", str(tmp_path / "cache"))
+    sc = yaml.safe_load(open("configs/short_test.yaml"))
+    sc["vehicle"].update(duration_s=12.0, start_wait_s=2.0)
+    sc["lidar"] = {"columns": 64}
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(sc))
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump({"name": "tiny", "dataset": {
+        "kind": "simulated", "scenario": "tiny.yaml"}}))
+    return tmp_path / "run.yaml"
+
+
+def test_run_folder_holds_everything(tiny_run_config, tmp_path):
+    out = tmp_path / "run"
+    result = RunPipeline(load_run_config(tiny_run_config), out).run()
+    assert result.complete
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["dataset"] == "tiny" and m["complete"] is True
+    assert set(m["methods"]) >= {"ls", "wls", "dgnss", "fgo_batch", "fgo_fixed_lag"}
+    for name, entry in m["methods"].items():
+        assert METRIC_KEYS <= set(entry), name
+        assert entry["n_epochs"] == 13
+    assert m["methods"]["fgo_batch"]["availability"] == 1.0
+    assert m["methods"]["fgo_fixed_lag"]["epoch_latency_p95_ms"] > 0
+    report = (out / "report.md").read_text()
+    assert "| fgo_batch |" in report and "availability" in report and "plots/error_cdf.png" in report
+    for p in ("error_over_time", "error_cdf", "trajectories"):
+        assert (out / "plots" / f"{p}.png").stat().st_size > 10_000
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert cfg["graph"]["lag_s"] == 20.0
+    # Trajectories in both formats read back.
+    csv_traj = read_trajectory(out / "trajectories" / "fgo_batch.csv")
+    assert csv_traj.available.all() and len(csv_traj) == 13
+    tum = np.loadtxt(out / "trajectories" / "fgo_batch.tum")
+    assert tum.shape == (13, 8)
+    # The simulation is cached: a second run reuses it.
+    cached = list((tmp_path / "cache" / "sim").iterdir())
+    assert len(cached) == 1
+    RunPipeline(load_run_config(tiny_run_config), tmp_path / "run2").run()
+    assert list((tmp_path / "cache" / "sim").iterdir()) == cached
+
+
+def test_a_failing_method_marks_the_run_incomplete(tiny_run_config, tmp_path, monkeypatch):
+    import pgnss_graph.pipeline as pl
+
+    def boom(*a, **k):
+        raise SolverError("batch optimisation diverged (non-finite error)")
+
+    monkeypatch.setattr(pl, "solve_batch", boom)
+    out = tmp_path / "run"
+    result = RunPipeline(load_run_config(tiny_run_config), out).run()
+    assert not result.complete and "fgo_batch" in result.errors
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["complete"] is False and "fgo_batch" not in m["methods"] and "wls" in m["methods"]
+    assert "INCOMPLETE RUN" in (out / "report.md").read_text()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("graph:\n  lag: 5\n", "graph.lag: unknown key"),
+    ("dataset:\n  kind: rinex\n", "needs dataset.rover_obs"),
+    ("dataset:\n  kind: rinex\n  rover_obs: nope.obs\n  nav: [nope.nav]\n", "dataset file not found"),
+    ("methods: [wls, magic]\n", "methods.1"),
+])
+def test_bad_run_configs(tmp_path, text, message):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_run_config(p)
+
+
+def test_cli_exit_code_for_a_bad_config(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("graph:\n  lag: 5\n")
+    r = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", str(p), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "graph.lag: unknown key" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_main_job_on_real_urban_data(tmp_path):
+    from tests.conftest import data_path
+
+    data_path("hk-tst-20190428")
+    out = tmp_path / "tst"
+    r = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", "configs/hk_tst_20190428.yaml",
+                        "--out", str(out), "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())["methods"]
+    assert m["fgo_batch"]["availability"] == 1.0 and m["fgo_batch"]["h_mean_m"] <= 7.0
+    assert m["fgo_fixed_lag"]["epoch_latency_p95_ms"] <= 50.0  # a bound, not a benchmark
+
+
+@pytest.mark.slow
+def test_main_job_on_the_built_in_scenario(tmp_path):
+    """The README's main job: fgo_batch <= 0.6 x wls at full availability, fixed-lag within 15 %."""
+    out = tmp_path / "default"
+    r = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", "--out", str(out), "-q"],
+                       capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())["methods"]
+    assert m["fgo_batch"]["availability"] == 1.0
+    assert m["fgo_batch"]["h_mean_m"] <= 0.6 * m["wls"]["h_mean_m"]
+    assert m["fgo_fixed_lag"]["h_mean_m"] <= 1.15 * m["fgo_batch"]["h_mean_m"]
