@@ -11,12 +11,11 @@ from enum import Enum
 from pathlib import Path
 from typing import Optional
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from .errors import ConfigError
 from .estimators.settings import GraphSettings
-from .sim.scenario import CONFIG_DIR, format_validation_error
+from .sim.scenario import CONFIG_DIR, load_yaml_model
 
 
 class DatasetKind(str, Enum):
@@ -106,18 +105,7 @@ def load_run_config(path: str | Path | None) -> RunConfig:
         cfg.dataset.scenario = CONFIG_DIR / "urban_canyon.yaml"
         return cfg
     p = Path(path)
-    if not p.exists():
-        raise ConfigError(f"{p}: run configuration not found")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({exc})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: a run configuration must be a mapping of sections")
-    try:
-        cfg = RunConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(f"{p}: " + format_validation_error(exc)) from None
+    cfg = load_yaml_model(p, RunConfig, "run configuration")
     base = p.resolve().parent
     ds = cfg.dataset
 

@@ -82,17 +82,21 @@ class EnuFrame:
         return np.asarray(xyz_enu_m, float) @ self.R_enu_ecef + self.origin_ecef_m
 
 
+def _local_enu(d_ecef: np.ndarray, at_ecef: np.ndarray) -> np.ndarray:
+    """ECEF vectors (n, 3) expressed in the ENU frame at each point of ``at_ecef`` (n, 3)."""
+    lat, lon, _ = ecef_to_geodetic(at_ecef)
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    e = -so * d_ecef[:, 0] + co * d_ecef[:, 1]
+    n = -sl * co * d_ecef[:, 0] - sl * so * d_ecef[:, 1] + cl * d_ecef[:, 2]
+    u = cl * co * d_ecef[:, 0] + cl * so * d_ecef[:, 1] + sl * d_ecef[:, 2]
+    return np.stack([e, n, u], axis=1)
+
+
 def enu_errors(est_ecef_m: np.ndarray, ref_ecef_m: np.ndarray) -> np.ndarray:
     """Errors est - ref in the ENU frame of each reference point. Shapes (n, 3) -> (n, 3)."""
     est = np.atleast_2d(np.asarray(est_ecef_m, float))
     ref = np.atleast_2d(np.asarray(ref_ecef_m, float))
-    lat, lon, _ = ecef_to_geodetic(ref)
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    d = est - ref
-    e = -so * d[:, 0] + co * d[:, 1]
-    n = -sl * co * d[:, 0] - sl * so * d[:, 1] + cl * d[:, 2]
-    u = cl * co * d[:, 0] + cl * so * d[:, 1] + sl * d[:, 2]
-    return np.stack([e, n, u], axis=1)
+    return _local_enu(est - ref, ref)
 
 
 def azimuth_elevation(rx_ecef_m: np.ndarray, sat_ecef_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,12 +113,7 @@ def azimuth_elevation(rx_ecef_m: np.ndarray, sat_ecef_m: np.ndarray) -> tuple[np
     """
     sat = np.atleast_2d(np.asarray(sat_ecef_m, float))
     rx = np.broadcast_to(np.asarray(rx_ecef_m, float), sat.shape)
-    lat, lon, _ = ecef_to_geodetic(rx)
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    d = sat - rx
-    e = -so * d[:, 0] + co * d[:, 1]
-    n = -sl * co * d[:, 0] - sl * so * d[:, 1] + cl * d[:, 2]
-    u = cl * co * d[:, 0] + cl * so * d[:, 1] + sl * d[:, 2]
+    e, n, u = _local_enu(sat - rx, rx).T
     az = np.mod(np.arctan2(e, n), 2.0 * np.pi)
     el = np.arctan2(u, np.hypot(e, n))
     return az, el

@@ -250,21 +250,27 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         the file is missing or not YAML, or a key is unknown or has an invalid value.
     """
     p = Path(path) if path is not None else CONFIG_DIR / "urban_canyon.yaml"
-    if not p.exists():
-        raise ConfigError(f"{p}: scenario file not found")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({exc})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: a scenario file must be a mapping of sections")
-    try:
-        sc = Scenario.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(f"{p}: " + format_validation_error(exc)) from None
+    sc = load_yaml_model(p, Scenario, "scenario file")
     if sc.city.footprints_file is not None and not sc.city.footprints_file.is_absolute():
         sc.city.footprints_file = (p.parent / sc.city.footprints_file).resolve()
     return sc
+
+
+def load_yaml_model(path: Path, model: type[BaseModel], what: str):
+    """Validate a YAML mapping file into ``model``; every problem becomes one ConfigError
+    naming the file (missing, not YAML, not a mapping, unknown key, invalid value)."""
+    if not path.exists():
+        raise ConfigError(f"{path}: {what} not found")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a {what} must be a mapping of sections")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{path}: " + format_validation_error(exc)) from None
 
 
 def format_validation_error(exc: ValidationError) -> str:
