@@ -1,0 +1,1 @@
+"""City models: building footprints (GeoJSON), triangle meshes, ray casting (Open3D)."""
