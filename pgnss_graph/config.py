@@ -26,6 +26,7 @@ class DatasetKind(str, Enum):
 class Method(str, Enum):
     LS = "ls"
     WLS = "wls"
+    WLS_NC = "wls_nc"
     DGNSS = "dgnss"
     FGO_BATCH = "fgo_batch"
     FGO_FIXED_LAG = "fgo_fixed_lag"
@@ -69,12 +70,33 @@ class SnapshotSettings(_Model):
     sigma0_m: float = Field(3.0, gt=0)
 
 
+class PerceptionSettings(_Model):
+    """Perceived-environment NLOS detection and correction (needs a LiDAR bag).
+
+    ``enabled``: None runs it whenever the dataset has LiDAR. Heights come from the dataset's city
+    model when ``use_city_model`` (else ``default_height_m``). Geometric NLOS flags are confirmed
+    by a C/N0 ``cn0_deficit_db`` below the receiver's LOS level (None: geometry only).
+    """
+
+    enabled: Optional[bool] = None
+    lidar_topic: str = "/lidar/points"
+    imu_topic: Optional[str] = "/imu/data"
+    default_height_m: float = Field(40.0, gt=0)
+    use_city_model: bool = True
+    cn0_deficit_db: Optional[float] = Field(3.0, ge=0)
+    margin_deg: float = 0.0
+    no_reflector: str = Field("exclude", pattern="^(exclude|downweight)$")
+    correction_sigma_m: float = Field(4.0, gt=0)
+    skyplots: int = Field(3, ge=0, le=20)
+
+
 class RunConfig(_Model):
     name: Optional[str] = None
     dataset: Dataset = Dataset()
     methods: list[Method] = Field(default_factory=lambda: list(Method))
     snapshot: SnapshotSettings = SnapshotSettings()
     graph: GraphSettings = GraphSettings()
+    perception: PerceptionSettings = PerceptionSettings()
     plots: bool = True
 
     @property

@@ -62,6 +62,11 @@ class DatasetBundle:
     frame: EnuFrame | None
     footprints_xy: list[np.ndarray] = field(default_factory=list)
     sim_dir: Path | None = None
+    bag: Path | None = None
+    R_body_lidar: np.ndarray | None = None
+    t_body_lidar_m: np.ndarray | None = None
+    footprints: list = field(default_factory=list)
+    satellites_csv: Path | None = None
 
 
 @dataclass
@@ -120,14 +125,18 @@ def load_dataset(cfg: RunConfig, progress: Progress) -> DatasetBundle:
         frame = EnuFrame.at_geodetic(np.deg2rad(o["lat_deg"]), np.deg2rad(o["lon_deg"]), o["height_m"])
         from .citymodel.footprints import read_geojson
 
-        fps = [f.xy_m for f in read_geojson(d / "city.geojson", frame)]
+        city = read_geojson(d / "city.geojson", frame)
+        fps = [f.xy_m for f in city]
         return DatasetBundle(
             name=cfg.run_name, rover_path=d / "rover.obs", rover=read_obs(d / "rover.obs"),
             nav=read_navs([d / "nav.rnx"]), base=read_obs(d / "base.obs"),
             base_pos_ecef_m=np.array(frames["base_antenna_ecef_m"]),
             truth=read_trajectory(d / "truth.csv"), truth_label="simulator truth",
             systems="GC", lever_arm_m=np.array(frames["antenna_lever_arm_body_m"]), frame=frame,
-            footprints_xy=fps, sim_dir=d)
+            footprints_xy=fps, sim_dir=d, bag=d / "sensors",
+            R_body_lidar=np.array(frames["T_body_lidar"]["rotation_matrix"]),
+            t_body_lidar_m=np.array(frames["T_body_lidar"]["translation_m"]), footprints=city,
+            satellites_csv=d / "satellites.csv")
     rover = read_obs(ds.rover_obs)
     nav = read_navs(ds.nav)
     base = read_obs(ds.base_obs) if ds.base_obs else None
@@ -157,6 +166,7 @@ class RunPipeline:
         self.progress("reading data", 0.0)
         data = load_dataset(cfg, self.progress)
         rc = code_observables(data.rover, data.nav, data.systems)
+        self._rc = rc
         check_nav_coverage(data.rover, data.nav, rc)
         bc = code_observables(data.base, data.nav, data.systems) if data.base is not None else None
         spp_cfg = dict(elev_mask_deg=cfg.snapshot.elev_mask_deg, cn0_mask_dbhz=cfg.snapshot.cn0_mask_dbhz,
@@ -187,12 +197,22 @@ class RunPipeline:
         if frame is None and wls_sol is not None and np.any(wls_sol.available):
             frame = EnuFrame.at(wls_sol.pos_ecef_m[np.nonzero(wls_sol.available)[0][0]])
         graph_methods = [m for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG) if m in cfg.methods]
-        if graph_methods:
+        self.perception = None
+        if graph_methods or Method.WLS_NC in cfg.methods:
             if wls_sol is None or not np.any(wls_sol.available):
-                for m in graph_methods:
-                    errors[m.value] = "no epoch has a snapshot fix to initialise the graph from"
+                for m in graph_methods + ([Method.WLS_NC] if Method.WLS_NC in cfg.methods else []):
+                    errors[m.value] = "no epoch has a snapshot fix to start from"
+                graph_methods = []
             else:
                 epochs = self._epochs(rc, bc, wls_sol, data)
+                if self._perception_on(data):
+                    try:
+                        epochs = self._perceive(rc, epochs, wls_sol, data, frame, results, spp_cfg, x0)
+                    except (SolverError, PgnssError) as exc:
+                        errors["perception"] = str(exc)
+                        log.error("perception: %s", exc)
+                elif Method.WLS_NC in cfg.methods:
+                    errors[Method.WLS_NC.value] = "no LiDAR in this dataset (perception needs a bag)"
                 for m in graph_methods:
                     try:
                         results[m.value] = self._graph(m, epochs, wls_sol, data, frame)
@@ -203,6 +223,48 @@ class RunPipeline:
                         errors[m.value] = str(exc)
                         log.error("%s: %s", m.value, exc)
         return self._write(data, results, errors, frame)
+
+    def _perception_on(self, data: DatasetBundle) -> bool:
+        p = self.cfg.perception
+        has_bag = data.bag is not None and data.bag.exists()
+        if p.enabled and not has_bag:
+            raise PgnssError("perception.enabled is true but the dataset has no LiDAR bag")
+        return has_bag if p.enabled is None else bool(p.enabled)
+
+    def _perceive(self, rc, epochs, wls_sol, data: DatasetBundle, frame: EnuFrame, results, spp_cfg, x0):
+        """First pass (uncorrected graph) -> poses -> LiDAR NLOS decisions -> wls_nc and corrected
+        epochs for the graph methods."""
+        from .gnss.epochs import apply_corrections
+        from .perception.nlos import NlosConfig, NoReflector
+        from .perception.run import perceive
+        from scipy.spatial.transform import Rotation
+
+        p = self.cfg.perception
+        g = self.cfg.graph
+        self.progress("perception: first pass", 0.0)
+        raw = solve_batch(epochs, g.model_copy(update={"marginals": False}), frame, data.lever_arm_m,
+                          wls_sol.clock_systems, method="fgo_batch_raw")
+        results["fgo_batch_raw"] = _graph_result("fgo_batch_raw", raw, g.pseudorange_mode, epochs)
+        R = Rotation.from_quat(raw.quat_xyzw).as_matrix()
+        nl = NlosConfig(margin_deg=p.margin_deg, no_reflector=NoReflector(p.no_reflector),
+                        correction_sigma_m=p.correction_sigma_m)
+        perc = perceive(data.bag, rc, raw.t_s, R, raw.pos_enu_m, frame, data.lever_arm_m,
+                        data.R_body_lidar, data.t_body_lidar_m,
+                        data.footprints if p.use_city_model else [], p.default_height_m, nl,
+                        p.cn0_deficit_db, g.elev_mask_deg, p.lidar_topic, p.imu_topic,
+                        progress=lambda f: self.progress("perception", f))
+        self.perception = perc
+        if Method.WLS_NC in self.cfg.methods:
+            t0 = time.perf_counter()
+            scfg = SppConfig.for_method(SppMethod.WLS, **spp_cfg)
+            extra = np.where(np.isfinite(perc.extra_var_m2), perc.excess_m, np.nan)
+            sol = solve_snapshot(rc, scfg, data.nav, x0_ecef_m=x0, extra_m=extra,
+                                 var_extra_m2=np.where(np.isfinite(perc.extra_var_m2), perc.extra_var_m2, 0.0),
+                                 method="wls_nc")
+            results["wls_nc"] = MethodResult("wls_nc", sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m,
+                                             sol.available, time.perf_counter() - t0, n_sat=sol.n_sat,
+                                             hdop=sol.hdop)
+        return apply_corrections(epochs, perc.excess_m, perc.extra_var_m2)
 
     def _epochs(self, rc, bc, wls_sol, data):
         g = self.cfg.graph
@@ -259,9 +321,12 @@ class RunPipeline:
                 entry["availability"] = round(float(np.mean(r.available)), 4)
                 entry["n_epochs"] = int(r.t_s.size)
             methods_json[name] = entry
+        nlos_block, table2 = self._nlos_outputs(data, results, matched)
         metrics = {"dataset": data.name, "truth": data.truth_label if data.truth is not None else None,
-                   "complete": not errors, "errors": errors, "methods": methods_json, "nlos": None,
+                   "complete": not errors, "errors": errors, "methods": methods_json, "nlos": nlos_block,
                    "pgnss_graph": __version__}
+        if table2:
+            metrics["nlos_epochs"] = table2
         with atomic_write(out / "metrics.json") as f:
             json.dump(metrics, f, indent=2)
         plots = []
@@ -269,8 +334,60 @@ class RunPipeline:
             plots = self._plots(data, results, matched, frame)
         from .evaluation.report import write_report
 
+        if self.perception is not None and self.cfg.plots:
+            plots += self._skyplots(data)
         write_report(out / "report.md", data.name, metrics, stats, plots, data.truth_label)
         return RunResult(out, stats, errors, metrics)
+
+    def _nlos_outputs(self, data, results, matched) -> tuple[dict | None, dict]:
+        """NLOS scores against the simulator's labels, and the errors on corrected epochs only
+        (the second table of Wen et al.)."""
+        perc = self.perception
+        if perc is None:
+            return None, {}
+        from .evaluation.nlos_metrics import nlos_scores, truth_labels
+
+        block = {"frames_used": perc.frames_used, "seconds_per_frame": round(perc.seconds_per_frame, 4),
+                 "n_corrected": int(np.sum(perc.action == "corrected")),
+                 "n_excluded": int(np.sum(perc.action == "excluded"))}
+        if data.satellites_csv is not None and data.satellites_csv.exists():
+            self._truth_nlos = truth_labels(data.satellites_csv, self._rc)
+            block.update(nlos_scores(perc.nlos, self._truth_nlos, perc.evaluated))
+        table2 = {}
+        rc = self._rc
+        corrected_t = gps_seconds_of(rc)[perc.corrected_epochs(rc)]
+        for name, mm in matched.items():
+            sel = np.isin(np.round(mm.t_gps_s), np.round(corrected_t))
+            if np.any(sel):
+                st = error_stats(MatchedErrors(mm.t_gps_s[sel], mm.err_enu_m[sel], mm.available[sel]))
+                table2[name] = {k: _round(getattr(st, k)) for k in ("h_mean_m", "h_std_m", "h_rms_m",
+                                                                     "availability")}
+                table2[name]["n_epochs"] = st.n_epochs
+        return block, table2
+
+    def _skyplots(self, data) -> list[Path]:
+        from .evaluation.plots import skyplot
+
+        perc = self.perception
+        views = perc.views
+        if not views:
+            return []
+        pdir = self.out / "plots"
+        pdir.mkdir(exist_ok=True)
+        # The epochs with the most NLOS decisions, spread over the run.
+        order = sorted(views, key=lambda e: -int(np.sum(views[e].action != "los")))
+        chosen = sorted(order[: self.cfg.perception.skyplots])
+        out = []
+        truth = getattr(self, "_truth_nlos", None)
+        for e in chosen:
+            v = views[e]
+            tn = None
+            if truth is not None:
+                m = (self._rc.epoch == e) & self._rc.usable
+                tn = truth[m]
+            out.append(skyplot(v, pdir / f"skyplot_epoch{e:04d}.png",
+                               f"{data.name}: epoch {e}, top edges and decisions", tn))
+        return out
 
     def _plots(self, data, results, matched, frame) -> list[Path]:
         from .evaluation.plots import error_cdf, error_over_time, trajectories_over_map
@@ -287,8 +404,14 @@ class RunPipeline:
         return paths
 
 
+def gps_seconds_of(co) -> np.ndarray:
+    from .gnss.time import gps_seconds
+
+    return gps_seconds(co.epoch_week, co.epoch_tow_s)
+
+
 def _needs_wls(cfg: RunConfig) -> bool:
-    return any(m in cfg.methods for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG))
+    return any(m in cfg.methods for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.WLS_NC))
 
 
 def _graph_result(name: str, est: TrajectoryEstimate, mode: PseudorangeMode, epochs) -> MethodResult:

@@ -79,3 +79,37 @@ def iter_pointclouds(path: str | Path, topic: str = "/lidar/points") -> Iterator
             yield PointCloudFrame(int(st.sec) * 1_000_000_000 + int(st.nanosec), xyz, t, arr)
     finally:
         reader.close()
+
+
+@dataclass
+class ImuSeries:
+    """IMU messages: stamps (UTC Unix ns), orientation quaternions (x, y, z, w; NaN rows when the
+    message has none), angular rates (rad/s) and specific forces (m/s^2) in the IMU frame."""
+
+    stamp_ns: np.ndarray
+    quat_xyzw: np.ndarray
+    gyro_rad_s: np.ndarray
+    acc_m_s2: np.ndarray
+
+
+def read_imu(path: str | Path, topic: str = "/imu/data") -> ImuSeries:
+    p = Path(path)
+    reader = _open(p)
+    try:
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            topics = sorted({c.topic for c in reader.connections})
+            raise InputFileError(p, f"no topic {topic!r} in the bag (it has: {', '.join(topics)})")
+        st, q, w, a = [], [], [], []
+        for conn, stamp, raw in reader.messages(connections=conns):
+            m = reader.deserialize(raw, conn.msgtype)
+            st.append(int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec))
+            qq = [m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w]
+            # sensor_msgs/Imu: covariance[0] = -1 means "no orientation estimate".
+            q.append(qq if m.orientation_covariance[0] >= 0 else [np.nan] * 4)
+            w.append([m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z])
+            a.append([m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z])
+    finally:
+        reader.close()
+    return ImuSeries(np.array(st, np.int64), np.array(q, float).reshape(-1, 4),
+                     np.array(w, float).reshape(-1, 3), np.array(a, float).reshape(-1, 3))

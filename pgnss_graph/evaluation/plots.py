@@ -98,3 +98,45 @@ def trajectories_over_map(tracks_enu: dict[str, np.ndarray], path: str | Path,
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+ACTION_STYLE = {"los": ("#2ca02c", "o", "LOS"), "corrected": ("#ff7f0e", "s", "NLOS corrected"),
+                "excluded": ("#d62728", "x", "NLOS excluded"), "downweighted": ("#9467bd", "^", "NLOS down-weighted")}
+
+
+def skyplot(view, path: str | Path, title: str = "", truth_nlos: np.ndarray | None = None) -> Path:
+    """Polar skyplot: top edges of buildings and satellites coloured by the decision.
+
+    ``view`` has ``edges`` (perception.skyplot.TopEdges), ``sat``, ``az_rad``, ``el_rad``,
+    ``action``; ``truth_nlos`` (optional, same length) rings the truly NLOS ones.
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(6.5, 6.5))
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    ax.set_rlim(90, 0)
+    ax.set_rticks([0, 15, 30, 45, 60, 75])
+    e = view.edges
+    for i in range(len(e)):
+        az, el = e.polyline(i)
+        ax.plot(az, np.degrees(el), "-", color="#555555", lw=1.2)
+        ax.fill_between(az, np.degrees(el), 0, color="#bbbbbb", alpha=0.35)
+    seen = set()
+    for k in range(len(view.sat)):
+        c, mk, lab = ACTION_STYLE.get(str(view.action[k]), ("k", "o", str(view.action[k])))
+        ax.plot(view.az_rad[k], np.degrees(view.el_rad[k]), mk, color=c, ms=8,
+                label=None if lab in seen else lab)
+        seen.add(lab)
+        if truth_nlos is not None and truth_nlos[k]:
+            ax.plot(view.az_rad[k], np.degrees(view.el_rad[k]), "o", mfc="none", mec="k", ms=13,
+                    label=None if "truly NLOS" in seen else "truly NLOS")
+            seen.add("truly NLOS")
+        ax.annotate(str(view.sat[k]), (view.az_rad[k], np.degrees(view.el_rad[k])), fontsize=7,
+                    xytext=(4, 4), textcoords="offset points")
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.12), fontsize=8)
+    ax.set_title(title or "Skyplot with top edges of buildings", pad=18)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

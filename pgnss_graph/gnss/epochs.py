@@ -52,6 +52,7 @@ class GnssEpoch:
     sd_m, sd_sigma_m : (n,) rover pseudorange minus base correction (troposphere removed), NaN
         where the base did not see the satellite; only when a base is used
     correction_m : (n,) NLOS excess-path corrections already applied to pr_m (0 by default)
+    rec_index : (n,) index of each measurement in the code observables it came from
     """
 
     index: int
@@ -75,6 +76,7 @@ class GnssEpoch:
     sd_m: np.ndarray | None = None
     sd_sigma_m: np.ndarray | None = None
     correction_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rec_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
     @property
     def n(self) -> int:
@@ -156,5 +158,31 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
             spp_ecef_m=sol.pos_ecef_m[e].copy(),
             spp_clock_s={s: float(clk_s[s][e]) for s in systems},
             sd_m=None if sd is None else sd[m], sd_sigma_m=None if sd_sig is None else sd_sig[m],
-            correction_m=np.zeros(m.size)))
+            correction_m=np.zeros(m.size), rec_index=m))
+    return out
+
+
+def apply_corrections(epochs: list[GnssEpoch], excess_m: np.ndarray, extra_var_m2: np.ndarray) -> list[GnssEpoch]:
+    """Epochs with per-record NLOS corrections applied: pr - excess, variance + extra; records
+    with infinite extra variance are dropped. ``excess_m``/``extra_var_m2`` are indexed like the
+    code observables the epochs came from."""
+    import dataclasses
+
+    out = []
+    for e in epochs:
+        ex, var = excess_m[e.rec_index], extra_var_m2[e.rec_index]
+        keep = np.isfinite(var)
+        arrays = {}
+        for f in dataclasses.fields(e):
+            v = getattr(e, f.name)
+            if isinstance(v, np.ndarray) and v.shape[:1] == (e.n,) and f.name != "spp_ecef_m":
+                arrays[f.name] = v[keep]
+        ne = dataclasses.replace(e, **arrays)
+        ne.pr_m = ne.pr_m - ex[keep]
+        ne.pr_sigma_m = np.sqrt(ne.pr_sigma_m**2 + var[keep])
+        if ne.sd_m is not None:
+            ne.sd_m = ne.sd_m - ex[keep]
+            ne.sd_sigma_m = np.sqrt(ne.sd_sigma_m**2 + var[keep])
+        ne.correction_m = ne.correction_m + ex[keep]
+        out.append(ne)
     return out

@@ -31,6 +31,7 @@ from typing import Callable
 import numpy as np
 
 from ..citymodel.mesh import RayScene, Walls
+from ..citymodel.reflection import specular_reflections
 from ..frames import EnuFrame, azimuth_elevation, ecef_to_geodetic
 from ..gnss.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
 from ..gnss.constants import C_M_S, F_L1_HZ, FREQ_HZ
@@ -123,42 +124,6 @@ def clock_series(tags_s: np.ndarray, cfg: ClockModel, rng: np.random.Generator) 
     return offset, drift
 
 
-def _reflections(a_enu: np.ndarray, s_enu: np.ndarray, walls: Walls, max_dist: float
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Specular reflection candidates of satellites s (n, 3) on walls for antenna a (3,).
-
-    Returns (sat index, wall index, reflection point (k, 3), excess (k,)) of geometrically valid
-    pairs (antenna and satellite in front of the wall, point inside the rectangle); the legs are
-    not checked here.
-    """
-    p0 = np.column_stack([walls.p0, walls.z0])
-    # Distance from the antenna to each wall segment (2-D) for a cheap range cut.
-    d2 = walls.p1 - walls.p0
-    seg_len = np.linalg.norm(d2, axis=1)
-    u = np.clip(np.einsum("ij,ij->i", a_enu[None, :2] - walls.p0, d2) / seg_len**2, 0.0, 1.0)
-    near = np.linalg.norm(walls.p0 + u[:, None] * d2 - a_enu[None, :2], axis=1) < max_dist
-    w_idx = np.nonzero(near)[0]
-    if w_idx.size == 0 or s_enu.shape[0] == 0:
-        z = np.zeros(0, int)
-        return z, z, np.zeros((0, 3)), np.zeros(0)
-    nrm = walls.normal[w_idx]
-    alpha = np.einsum("ij,ij->i", a_enu[None, :] - p0[w_idx], nrm)  # antenna distance, (w,)
-    c = s_enu @ nrm.T  # (s, w) = cos(el) cos(daz)
-    ok = (alpha[None, :] > 0.2) & (c > 1e-3)
-    si, wj = np.nonzero(ok)
-    if si.size == 0:
-        z = np.zeros(0, int)
-        return z, z, np.zeros((0, 3)), np.zeros(0)
-    wk = w_idx[wj]
-    al = alpha[wj]
-    cc = c[si, wj]
-    image = a_enu[None, :] - 2.0 * al[:, None] * walls.normal[wk]
-    p = image + (al / cc)[:, None] * s_enu[si]
-    along = np.einsum("ij,ij->i", p[:, :2] - walls.p0[wk], d2[wk]) / seg_len[wk]
-    inside = (along >= 0.0) & (along <= seg_len[wk]) & (p[:, 2] >= walls.z0[wk]) & (p[:, 2] <= walls.z1[wk])
-    return si[inside], wk[inside], p[inside], 2.0 * al[inside] * cc[inside]
-
-
 def _free(env: Environment, origins: np.ndarray, dirs: np.ndarray, t_far: np.ndarray | float,
           t_s: float) -> np.ndarray:
     """Rays (unit dirs) that meet nothing solid (static or moving) before t_far."""
@@ -239,7 +204,7 @@ def simulate_receiver(nav: NavData, sats: np.ndarray, errors: SatelliteErrors, c
             if env.foliage is not None and env.foliage.mesh.n_triangles:
                 leafy[vi] = env.foliage.blocked(origins, s_enu[vi])
             if env.walls is not None and len(env.walls):
-                si, _, p, exc = _reflections(a_enu, s_enu[vi], env.walls, cfg.max_reflection_distance_m)
+                si, _, p, exc = specular_reflections(a_enu, s_enu[vi], env.walls, cfg.max_reflection_distance_m)
                 if si.size:
                     to_a = a_enu[None, :] - p
                     d_a = np.linalg.norm(to_a, axis=1)

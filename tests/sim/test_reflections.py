@@ -4,7 +4,7 @@ import numpy as np
 
 from pgnss_graph.citymodel.footprints import Footprint
 from pgnss_graph.citymodel.mesh import extrude
-from pgnss_graph.sim.gnss_signals import _reflections
+from pgnss_graph.citymodel.reflection import specular_reflections as _reflections
 
 
 def test_excess_path_matches_explicit_geometry():

@@ -1,0 +1,1 @@
+"""Perceived-environment NLOS (Wen et al.): LiDAR walls -> top edges -> NLOS detection/correction."""

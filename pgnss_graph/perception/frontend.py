@@ -1,0 +1,90 @@
+"""The perception front end: LiDAR frames in, a map of building walls, NLOS decisions out.
+
+    frame (LiDAR) -> segmentation -> building surfaces -> ENU (pose) -> height extension
+                  -> wall map -> top edges from the antenna -> NLOS / reflector per satellite
+
+It sees only LiDAR points, the pose estimate and (optionally) a city model for heights, never
+the simulator's world or labels. Bad frames (empty, NaN, no ground) are skipped with a logged
+reason; decisions then use the walls already mapped, or none (uncorrected measurements).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..citymodel.mesh import Walls
+from .height import HeightSource
+from .nlos import NlosConfig, NlosDecision, decide
+from .segmentation import SegmentationConfig, clean, cluster_points, ground_mask
+from .surfaces import SurfaceConfig, Wall, WallMap, as_walls, transform_walls, walls_in_cluster
+
+log = logging.getLogger("pgnss_graph.perception")
+
+
+@dataclass
+class FrameWalls:
+    """What one frame gave: walls in the sensor frame and the number of points used."""
+
+    walls: list[Wall]
+    n_points: int
+    n_clusters: int
+    reason: str = ""
+
+
+def detect_walls(points_sensor: np.ndarray, seg: SegmentationConfig, surf: SurfaceConfig) -> FrameWalls:
+    """Building walls in one frame (sensor frame). Never raises on bad data: see ``reason``."""
+    p = clean(points_sensor, seg.max_range_m)
+    if len(p) < 100:
+        return FrameWalls([], len(p), 0, f"frame has {len(p)} valid points (empty or NaN)")
+    gmask, plane = ground_mask(p, seg)
+    reason = "" if plane is not None else "no ground plane found (all points clustered)"
+    clusters = cluster_points(p[~gmask], seg)
+    walls = [w for c in clusters for w in walls_in_cluster(c, surf)]
+    return FrameWalls(walls, len(p), len(clusters), reason)
+
+
+@dataclass
+class PerceptionFrontEnd:
+    heights: HeightSource
+    R_body_lidar: np.ndarray
+    t_body_lidar_m: np.ndarray
+    fov_top_deg: float = 10.0
+    seg: SegmentationConfig = field(default_factory=SegmentationConfig)
+    surf: SurfaceConfig = field(default_factory=SurfaceConfig)
+    nlos: NlosConfig = field(default_factory=NlosConfig)
+    max_wall_age_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        self.map = WallMap(self.surf)
+        self.last_update_s: float | None = None
+        self.skipped: list[str] = []
+
+    def update(self, points_lidar: np.ndarray, t_s: float, R_enu_body: np.ndarray,
+               t_enu_body_m: np.ndarray) -> FrameWalls:
+        """Add one frame taken at pose T_enu_body."""
+        fw = detect_walls(points_lidar, self.seg, self.surf)
+        if fw.reason:
+            self.skipped.append(f"t={t_s:.1f}: {fw.reason}")
+            log.info("perception: t=%.1f: %s", t_s, fw.reason)
+        r_el = R_enu_body @ self.R_body_lidar
+        t_el = R_enu_body @ self.t_body_lidar_m + t_enu_body_m
+        enu = transform_walls(fw.walls, r_el, t_el)
+        for w in enu:
+            self.heights.extend(w, t_el, self.fov_top_deg)
+        self.map.add(enu, t_s)
+        if fw.walls:
+            self.last_update_s = t_s
+        return fw
+
+    def walls_near(self, antenna_enu_m: np.ndarray) -> Walls:
+        return as_walls(self.map.confirmed(np.asarray(antenna_enu_m)[:2]), self.heights.default_height_m)
+
+    def decide(self, t_s: float, antenna_enu_m: np.ndarray, sat_dir_enu: np.ndarray,
+               sat_az_rad: np.ndarray, sat_el_rad: np.ndarray) -> NlosDecision:
+        """NLOS decisions at an epoch; no walls (or only stale ones) -> everything LOS."""
+        fresh = self.last_update_s is not None and t_s - self.last_update_s <= self.max_wall_age_s
+        walls = self.walls_near(antenna_enu_m) if fresh else as_walls([], self.heights.default_height_m)
+        return decide(walls, antenna_enu_m, sat_dir_enu, sat_az_rad, sat_el_rad, self.nlos)
