@@ -134,7 +134,8 @@ def skyplot(view, path: str | Path, title: str = "", truth_nlos: np.ndarray | No
             seen.add("truly NLOS")
         ax.annotate(str(view.sat[k]), (view.az_rad[k], np.degrees(view.el_rad[k])), fontsize=7,
                     xytext=(4, 4), textcoords="offset points")
-    ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.12), fontsize=8)
+    if seen:
+        ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.12), fontsize=8)
     ax.set_title(title or "Skyplot with top edges of buildings", pad=18)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -43,6 +43,24 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
                   "| method | availability | epochs |", "|---|---|---|"]
         for name, m in methods.items():
             lines.append(f"| {name} | {_fmt('availability', m.get('availability'))} | {m.get('n_epochs')} |")
+    nl = metrics.get("nlos")
+    if nl:
+        lines += ["", "## Perceived-environment NLOS", ""]
+        if nl.get("precision") is not None:
+            lines.append(f"NLOS classification against the simulator's labels: precision "
+                         f"{nl['precision']:.3f}, recall {nl['recall']:.3f} ({nl['n_flagged']} flagged, "
+                         f"{nl['n_true']} truly NLOS of {nl['n_evaluated']} signals).")
+        lines.append(f"{nl['n_corrected']} measurements corrected, {nl['n_excluded']} excluded; "
+                     f"{nl['frames_used']} LiDAR frames at {1e3 * nl['seconds_per_frame']:.0f} ms each "
+                     "(one frame per GNSS epoch).")
+        t2 = metrics.get("nlos_epochs")
+        if t2:
+            lines += ["", "Only epochs where a correction was applied (Wen et al. Table II):", "",
+                      "| method | mean (m) | std (m) | RMS (m) | availability | epochs |", "|---|---|---|---|---|---|"]
+            for name, m in t2.items():
+                lines.append(f"| {name} | {_fmt('m', m['h_mean_m'])} | {_fmt('m', m['h_std_m'])} | "
+                             f"{_fmt('m', m['h_rms_m'])} | {_fmt('availability', m['availability'])} | "
+                             f"{m['n_epochs']} |")
     lines += ["", "## Runtime", "", "| method | total (s) | per-epoch latency p95 (ms) |", "|---|---|---|"]
     for name, m in methods.items():
         lat = m.get("epoch_latency_p95_ms")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._open3d import open3d
 from ..citymodel.footprints import Footprint
 from ..datasets.ros_messages import unix_ns_to_gps
 from ..datasets.rosbag_source import iter_pointclouds, read_imu
@@ -25,6 +26,8 @@ from .cn0_model import Cn0Envelope
 from .frontend import PerceptionFrontEnd
 from .height import HeightSource
 from .nlos import LOS, NlosConfig, NoReflector
+from .segmentation import SegmentationConfig
+from .surfaces import SurfaceConfig
 from .skyplot import TopEdges
 
 log = logging.getLogger("pgnss_graph.perception")
@@ -70,6 +73,7 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
              cn0_deficit_db: float | None = 3.0, elev_mask_deg: float = 15.0,
              lidar_topic: str = "/lidar/points", imu_topic: str | None = "/imu/data",
              fov_top_deg: float = 10.0, max_frame_offset_s: float = 0.06,
+             seg_cfg: SegmentationConfig | None = None, surf_cfg: SurfaceConfig | None = None,
              progress=None) -> PerceptionResult:
     """Run the perception front end over a data set.
 
@@ -84,8 +88,10 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
         LOS level at that elevation (None: geometry only)
     """
     cfg = nlos_cfg or NlosConfig()
+    open3d().utility.random.seed(0)  # RANSAC: the same frames give the same walls
     fe = PerceptionFrontEnd(HeightSource(list(footprints), default_height_m=default_height_m),
-                            R_body_lidar, t_body_lidar_m, fov_top_deg=fov_top_deg, nlos=cfg)
+                            R_body_lidar, t_body_lidar_m, fov_top_deg=fov_top_deg, nlos=cfg,
+                            seg=seg_cfg or SegmentationConfig(), surf=surf_cfg or SurfaceConfig())
     n = co.pr_m.size
     action = np.full(n, LOS, dtype="<U12")
     nlos = np.zeros(n, bool)

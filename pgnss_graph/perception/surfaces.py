@@ -4,9 +4,9 @@ A building wall is a near-vertical plane (RANSAC inside a cluster: |n_z| < sin 1
 long (>= ``min_length_m``), planar (enough inliers) and belongs to a cluster that is not the size
 of a vehicle (a double-decker bus is 11 x 2.5 x 4.4 m; walls seen from the street are usually
 longer, and their visible height is cut by the LiDAR's field of view, so height alone cannot
-separate them). ``WallMap`` accumulates walls in the ENU frame across frames; a wall counts once
-it has been seen in ``min_hits`` frames, so a moving bus (seen at a different place each frame)
-or one noisy frame does not flip a decision.
+separate them). ``WallMap`` accumulates walls in the ENU frame across frames, merging repeated
+sightings of the same plane, so a wall hidden behind a bus in one frame is still known; with
+``min_hits`` > 1 a wall must be seen in that many frames before it counts.
 """
 
 from __future__ import annotations
@@ -22,15 +22,15 @@ from .segmentation import Cluster
 
 @dataclass
 class SurfaceConfig:
-    min_length_m: float = 6.0
+    min_length_m: float = 4.0
     min_height_m: float = 2.5
     min_inliers: int = 25
     plane_distance_m: float = 0.3
     max_planes_per_cluster: int = 4
-    vehicle_max_size_m: tuple[float, float, float] = (14.0, 4.0, 5.0)  # len, wid, hei
+    vehicle_max_size_m: tuple[float, float, float] = (12.0, 3.0, 4.6)  # len, wid, hei
     merge_angle_deg: float = 12.0
     merge_distance_m: float = 1.5
-    min_hits: int = 2
+    min_hits: int = 1
     long_wall_m: float = 20.0  # accepted from a single frame
 
 

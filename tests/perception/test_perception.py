@@ -1,0 +1,150 @@
+"""Perception: top edges against ray casting, wall detection on constructed and real scans,
+NLOS decisions and corrections against explicit geometry, bad frames."""
+
+import numpy as np
+import pytest
+
+from pgnss_graph.citymodel.footprints import Footprint
+from pgnss_graph.citymodel.mesh import RayScene, TriangleMesh, Walls, boxes, extrude, ground_plane
+from pgnss_graph.perception.frontend import PerceptionFrontEnd, detect_walls
+from pgnss_graph.perception.height import HeightSource
+from pgnss_graph.perception.nlos import CORRECTED, EXCLUDED, LOS, NlosConfig, decide
+from pgnss_graph.perception.segmentation import SegmentationConfig
+from pgnss_graph.perception.skyplot import nlos_flags, top_edges
+from pgnss_graph.perception.surfaces import SurfaceConfig
+from pgnss_graph.sim.lidar import LidarModel
+from pgnss_graph.sim.scenario import Lidar
+from pgnss_graph.sim.trajectory import MotionSample
+from tests.conftest import data_path
+
+NORTH = Footprint(np.array([[0.0, 10.0], [60.0, 10.0], [60.0, 40.0], [0.0, 40.0]]), 0.0, 50.0)
+SOUTH = Footprint(np.array([[0.0, -40.0], [60.0, -40.0], [60.0, -12.0], [0.0, -12.0]]), 0.0, 30.0)
+
+
+def _wall(walls: Walls, y: float) -> Walls:
+    k = np.nonzero((np.abs(walls.p0[:, 1] - y) < 1e-9) & (np.abs(walls.p1[:, 1] - y) < 1e-9))[0]
+    return Walls(walls.p0[k], walls.p1[k], walls.z0[k], walls.z1[k], walls.normal[k], walls.owner[k])
+
+
+def _sky(n=3000, seed=0):
+    rng = np.random.default_rng(seed)
+    az, el = rng.uniform(0, 2 * np.pi, n), rng.uniform(0.03, 1.5, n)
+    return az, el, np.column_stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)])
+
+
+def test_top_edges_agree_with_ray_casting():
+    mesh, walls = extrude([NORTH, SOUTH])
+    w = Walls(*[np.concatenate([getattr(_wall(walls, 10.0), f), getattr(_wall(walls, -12.0), f)])
+                for f in ("p0", "p1", "z0", "z1", "normal", "owner")])
+    a = np.array([30.0, 0.0, 2.0])
+    az, el, s = _sky()
+    blocked = RayScene(mesh).blocked(np.repeat(a[None], len(az), 0), s)
+    flags = nlos_flags(top_edges(w, a), az, el)
+    assert blocked.sum() > 500 and np.mean(blocked == flags) == 1.0
+
+
+def test_corrections_follow_the_mirror_image_geometry():
+    mesh, walls = extrude([NORTH, SOUTH])
+    w = Walls(*[np.concatenate([getattr(_wall(walls, 10.0), f), getattr(_wall(walls, -12.0), f)])
+                for f in ("p0", "p1", "z0", "z1", "normal", "owner")])
+    a = np.array([30.0, 0.0, 2.0])
+    az, el, s = _sky(800, 1)
+    dec = decide(w, a, s, az, el, NlosConfig())
+    nl = dec.nlos
+    assert np.all(dec.action[~nl] == LOS)
+    corr = dec.action == CORRECTED
+    assert corr.sum() > 50 and np.any(dec.action == EXCLUDED)
+    # Satellites behind the north building (north half) reflect off the south wall at y = -12:
+    # excess = 2 alpha s.n with alpha = 12 m and n = +y.
+    north = corr & (s[:, 1] > 0)
+    assert np.allclose(dec.excess_m[north], 2 * 12.0 * s[north, 1], atol=1e-9)
+    assert np.all(np.isinf(dec.extra_var_m2[dec.action == EXCLUDED]))
+
+
+def _scan(world: TriangleMesh, boxes_lo_hi=None):
+    cfg = Lidar(columns=1024)
+    lid = LidarModel(cfg, np.eye(3), np.array([0.0, 0.0, 1.85]))
+
+    class Static:
+        def sample(self, t):
+            t = np.atleast_1d(t)
+            z = np.zeros(t.size)
+            return MotionSample(t, np.column_stack([np.full(t.size, 30.0), z, z + 0.0]), z, np.zeros((t.size, 3)),
+                                np.zeros((t.size, 3)), z, z, z, z, np.zeros((t.size, 3)))
+
+    fr = lid.scan(0.0, Static(), RayScene(world), None, np.random.default_rng(0))
+    return np.column_stack([fr.x, fr.y, fr.z]).astype(float)
+
+
+def test_walls_are_detected_and_a_bus_is_not():
+    bmesh, _ = extrude([NORTH, SOUTH])
+    bus = boxes(np.array([[30.0, -5.0, 2.2]]), np.array([[11.0, 2.5, 4.4]]), np.zeros(1), 6)
+    world = TriangleMesh.merge([ground_plane(-300, 300, -300, 300), bmesh, bus])
+    pts = _scan(world)
+    fw = detect_walls(pts, SegmentationConfig(), SurfaceConfig())
+    assert not fw.reason
+    ys = [0.5 * (w.p0[1] + w.p1[1]) for w in fw.walls if abs(w.normal[1]) > 0.99]
+    # The sensor is at (30, 0): walls at y = +10 and y = -12 in the sensor frame.
+    assert any(abs(y - 10.0) < 0.3 for y in ys) and any(abs(y + 12.0) < 0.3 for y in ys)
+    assert not any(abs(y + 5.0 + 1.25) < 0.5 or abs(y + 5.0 - 1.25) < 0.5 for y in ys)  # bus faces
+    for w in fw.walls:
+        if abs(0.5 * (w.p0[1] + w.p1[1]) - 10.0) < 0.3:
+            assert w.normal[1] < -0.99 and w.length_m > 20.0  # faces the sensor
+
+
+@pytest.mark.parametrize("points, reason", [
+    (np.zeros((0, 3)), "valid points"),
+    (np.full((5000, 3), np.nan), "valid points"),
+])
+def test_bad_frames_give_reasons_not_exceptions(points, reason):
+    fw = detect_walls(points, SegmentationConfig(), SurfaceConfig())
+    assert fw.walls == [] and reason in fw.reason
+    fe = PerceptionFrontEnd(HeightSource(), np.eye(3), np.zeros(3))
+    fe.update(points, 1.0, np.eye(3), np.zeros(3))
+    az, el, s = _sky(10)
+    dec = fe.decide(1.0, np.zeros(3), s, az, el)
+    assert np.all(dec.action == LOS) and fe.skipped
+
+
+def test_no_ground_frame_still_clusters():
+    rng = np.random.default_rng(0)
+    wall = np.column_stack([rng.uniform(-10, 10, 4000), np.full(4000, 8.0) + rng.normal(0, 0.02, 4000),
+                            rng.uniform(0.0, 6.0, 4000)])
+    fw = detect_walls(wall, SegmentationConfig(), SurfaceConfig())
+    assert "no ground plane" in fw.reason and len(fw.walls) >= 1
+
+
+def test_height_extension_from_the_city_model():
+    fp = Footprint(np.array([[0.0, 10.0], [60.0, 10.0], [60.0, 40.0], [0.0, 40.0]]), 0.0, 87.0, "tall")
+    hs = HeightSource([fp], default_height_m=40.0)
+    from pgnss_graph.perception.surfaces import Wall
+
+    w = Wall(np.array([5.0, 10.8]), np.array([40.0, 10.6]), -0.2, 4.5, np.array([0.0, -1.0, 0.0]), 100)
+    hs.extend(w, np.array([30.0, 0.0, 1.85]), 10.0)
+    assert w.height_m == 87.0 and w.height_source == "city model"
+    far = Wall(np.array([5.0, 30.0]), np.array([40.0, 30.0]), -0.2, 4.5, np.array([0.0, -1.0, 0.0]), 100)
+    hs.extend(far, np.array([30.0, 0.0, 1.85]), 10.0)
+    assert far.height_source == "observed" and far.height_m == 4.5  # roof edge seen below the FOV top
+
+
+@pytest.mark.realdata
+def test_real_hong_kong_scan_walls_and_skyplot(tmp_path):
+    from pgnss_graph._open3d import open3d
+    from pgnss_graph.evaluation.plots import skyplot
+    from pgnss_graph.perception.run import EpochView
+    from pgnss_graph.perception.surfaces import as_walls
+
+    pcd = data_path("urbannav-hk-lidar-frame", "2.pcd")
+    pts = open3d().t.io.read_point_cloud(str(pcd)).point.positions.numpy()
+    fw = detect_walls(pts, SegmentationConfig(), SurfaceConfig())
+    street = [w for w in fw.walls if abs(w.normal[0]) > 0.95 and w.length_m > 15.0]
+    sides = {np.sign(0.5 * (w.p0[0] + w.p1[0])) for w in street}
+    assert sides == {-1.0, 1.0}  # the street's walls on both sides (x = -2.5 m and x = +7 m)
+    walls = as_walls(fw.walls, 40.0)
+    edges = top_edges(walls, np.array([0.0, 0.0, 0.3]))
+    az = np.deg2rad(np.array([0.0, 90.0, 180.0, 270.0]))
+    el = edges.elevation_at(az)
+    assert np.degrees(el[1]) > 60 and np.degrees(el[3]) > 60  # east and west: walls close by
+    view = EpochView(0.0, edges, np.array(["G01"]), np.array([0.0]), np.array([1.2]), np.array([LOS]))
+    out = skyplot(view, tmp_path / "scan.png", "UrbanNav HK scan")
+    assert out.stat().st_size > 20_000
