@@ -257,10 +257,12 @@ class RunPipeline:
         if Method.WLS_NC in self.cfg.methods:
             t0 = time.perf_counter()
             scfg = SppConfig.for_method(SppMethod.WLS, **spp_cfg)
-            extra = np.where(np.isfinite(perc.extra_var_m2), perc.excess_m, np.nan)
+            var = perc.extra_var_m2
+            if p.wls_nc_restore:
+                var = _restore_for_geometry(rc, var, wls_sol.clock_systems, NlosConfig().downweight_sigma_m)
+            extra = np.where(np.isfinite(var), perc.excess_m, np.nan)
             sol = solve_snapshot(rc, scfg, data.nav, x0_ecef_m=x0, extra_m=extra,
-                                 var_extra_m2=np.where(np.isfinite(perc.extra_var_m2), perc.extra_var_m2, 0.0),
-                                 method="wls_nc")
+                                 var_extra_m2=np.where(np.isfinite(var), var, 0.0), method="wls_nc")
             results["wls_nc"] = MethodResult("wls_nc", sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m,
                                              sol.available, time.perf_counter() - t0, n_sat=sol.n_sat,
                                              hdop=sol.hdop)
@@ -412,6 +414,29 @@ def gps_seconds_of(co) -> np.ndarray:
 
 def _needs_wls(cfg: RunConfig) -> bool:
     return any(m in cfg.methods for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.WLS_NC))
+
+
+def _restore_for_geometry(rc, extra_var_m2: np.ndarray, systems, sigma_m: float) -> np.ndarray:
+    """Per-record extra variance (m^2, inf = excluded) with the fewest excluded signals restored.
+
+    Pure exclusion leaves some canyon epochs with fewer satellites than unknowns (3 + one clock per
+    constellation) and loses them. In such an epoch the excluded signals with the highest C/N0 (the
+    least attenuated, so the likeliest to be LOS or short-delay) come back, down-weighted to
+    ``sigma_m``, until the epoch has one more signal than unknowns.
+    """
+    var = extra_var_m2.copy()
+    kept = rc.usable & np.isfinite(var)
+    n_kept = np.bincount(rc.epoch[kept], minlength=rc.n_epochs)
+    need = np.full(rc.n_epochs, 3)
+    for s in systems:
+        need += np.bincount(rc.epoch[kept & (rc.system == s)], minlength=rc.n_epochs) > 0
+    cand = rc.usable & ~np.isfinite(var)
+    for e in np.nonzero((n_kept < need) & (np.bincount(rc.epoch[cand], minlength=rc.n_epochs) > 0))[0]:
+        idx = np.nonzero(cand & (rc.epoch == e))[0]
+        cn0 = np.where(np.isfinite(rc.cn0_dbhz[idx]), rc.cn0_dbhz[idx], -np.inf)
+        n_back = int(need[e] - n_kept[e] + 1)
+        var[idx[np.argsort(-cn0, kind="stable")[:n_back]]] = sigma_m ** 2
+    return var
 
 
 def _graph_result(name: str, est: TrajectoryEstimate, mode: PseudorangeMode, epochs) -> MethodResult:

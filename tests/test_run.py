@@ -112,7 +112,8 @@ def test_main_job_on_real_urban_data(tmp_path):
 
 @pytest.mark.slow
 def test_main_job_on_the_built_in_scenario(tmp_path):
-    """The README's main job: fgo_batch <= 0.6 x wls at full availability, fixed-lag within 15 %."""
+    """The README's main job: fgo_batch <= 0.6 x wls at full availability, fixed-lag within 15 %;
+    LiDAR NLOS detection against the simulator's truth, and corrections that help."""
     out = tmp_path / "default"
     r = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", "--out", str(out), "-q"],
                        capture_output=True, text=True, timeout=1200)
@@ -121,3 +122,8 @@ def test_main_job_on_the_built_in_scenario(tmp_path):
     assert m["fgo_batch"]["availability"] == 1.0
     assert m["fgo_batch"]["h_mean_m"] <= 0.6 * m["wls"]["h_mean_m"]
     assert m["fgo_fixed_lag"]["h_mean_m"] <= 1.15 * m["fgo_batch"]["h_mean_m"]
+    nlos = json.loads((out / "metrics.json").read_text())["nlos"]
+    assert nlos["precision"] >= 0.85 and nlos["recall"] >= 0.70
+    assert m["fgo_batch"]["h_mean_m"] < 0.7 * m["fgo_batch_raw"]["h_mean_m"]  # measured 0.57
+    assert m["wls_nc"]["h_mean_m"] < 0.75 * m["wls"]["h_mean_m"]  # measured 0.70
+    assert m["wls_nc"]["availability"] >= m["wls"]["availability"] - 0.01

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .._open3d import open3d
 from ..citymodel.footprints import Footprint
 from ..datasets.ros_messages import unix_ns_to_gps
 from ..datasets.rosbag_source import iter_pointclouds, read_imu
@@ -88,7 +87,6 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
         LOS level at that elevation (None: geometry only)
     """
     cfg = nlos_cfg or NlosConfig()
-    open3d().utility.random.seed(0)  # RANSAC: the same frames give the same walls
     fe = PerceptionFrontEnd(HeightSource(list(footprints), default_height_m=default_height_m),
                             R_body_lidar, t_body_lidar_m, fov_top_deg=fov_top_deg, nlos=cfg,
                             seg=seg_cfg or SegmentationConfig(), surf=surf_cfg or SurfaceConfig())

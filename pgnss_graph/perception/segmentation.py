@@ -1,8 +1,8 @@
 """LiDAR frame segmentation: ground removal, Euclidean clustering, oriented bounding boxes.
 
-Open3D does the heavy lifting (RANSAC plane fit, DBSCAN); clusters are summarised by the
-bounding box of Wen et al. eq. (1), U = [x, y, z, roll, pitch, yaw, len, wid, hei], with the
-box upright (roll = pitch = 0, as the sensor is kept level to within a few degrees) and yaw from
+Open3D does the clustering (voxel grid, DBSCAN); the ground plane comes from the deterministic
+RANSAC of ``plane_fit``. Clusters are summarised by the bounding box of Wen et al. eq. (1),
+U = [x, y, z, roll, pitch, yaw, len, wid, hei], with the box upright (roll = pitch = 0, as the sensor is kept level to within a few degrees) and yaw from
 the principal axis of the cluster's horizontal footprint.
 """
 
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._open3d import open3d
+from .plane_fit import ransac_plane
 
 
 @dataclass
@@ -55,17 +56,14 @@ def ground_mask(points: np.ndarray, cfg: SegmentationConfig) -> tuple[np.ndarray
     Returns (mask, plane [a, b, c, d] with a x + b y + c z + d = 0 and c > 0), or an all-False
     mask and None when no ground plane is found (frame with no ground: all points kept).
     """
-    o3d = open3d()
     n = len(points)
     if n < 50:
         return np.zeros(n, bool), None
     low = points[:, 2] < np.percentile(points[:, 2], 60)
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[low]))
     try:
-        plane, _ = pc.segment_plane(cfg.ground_distance_m, 3, 200)
-    except RuntimeError:
+        plane, _ = ransac_plane(points[low], cfg.ground_distance_m, 200)
+    except ValueError:
         return np.zeros(n, bool), None
-    plane = np.asarray(plane, float)
     if plane[2] < 0:
         plane = -plane
     tilt = np.degrees(np.arccos(min(1.0, abs(plane[2]) / np.linalg.norm(plane[:3]))))

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._open3d import open3d
 from ..citymodel.mesh import Walls
+from .plane_fit import ransac_plane
 from .segmentation import Cluster
 
 
@@ -62,7 +62,6 @@ def is_vehicle(box: np.ndarray, cfg: SurfaceConfig) -> bool:
 
 def walls_in_cluster(c: Cluster, cfg: SurfaceConfig) -> list[Wall]:
     """Vertical planes of one cluster (sensor frame; the sensor is at the origin)."""
-    o3d = open3d()
     if c.height_m < cfg.min_height_m or is_vehicle(c.box, cfg) or len(c.points) < cfg.min_inliers:
         return []
     pts = c.points
@@ -70,9 +69,7 @@ def walls_in_cluster(c: Cluster, cfg: SurfaceConfig) -> list[Wall]:
     for _ in range(cfg.max_planes_per_cluster):
         if len(pts) < cfg.min_inliers:
             break
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-        plane, idx = pc.segment_plane(cfg.plane_distance_m, 3, 150)
-        idx = np.asarray(idx)
+        plane, idx = ransac_plane(pts, cfg.plane_distance_m, 150)
         if len(idx) < cfg.min_inliers:
             break
         n = np.asarray(plane[:3], float)
