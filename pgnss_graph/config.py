@@ -14,7 +14,12 @@ from typing import Optional
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from .errors import ConfigError
-from .estimators.settings import GraphSettings
+from .citymodel.calibration import MatchCovarianceModel
+from .citymodel.scan_matching import MatchSettings
+from .estimators.settings import GraphSettings, PseudorangeMode, RobustSettings
+from .factors.robust import Kernel
+from .lidar.features import FeatureSettings
+from .lidar.odometry import OdometrySettings
 from .sim.scenario import CONFIG_DIR, load_yaml_model
 
 
@@ -30,10 +35,25 @@ class Method(str, Enum):
     DGNSS = "dgnss"
     FGO_BATCH = "fgo_batch"
     FGO_FIXED_LAG = "fgo_fixed_lag"
+    FUSION_BATCH = "fusion_batch"
+    FUSION_FIXED_LAG = "fusion_fixed_lag"
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+class Extrinsic(_Model):
+    """A sensor pose in the body frame: translation (m) and roll, pitch, yaw (deg, ZYX)."""
+
+    translation_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def rotation_matrix(self):
+        from scipy.spatial.transform import Rotation
+
+        r, p, y = self.rotation_rpy_deg
+        return Rotation.from_euler("ZYX", [y, p, r], degrees=True).as_matrix()
 
 
 class Dataset(_Model):
@@ -54,6 +74,13 @@ class Dataset(_Model):
     truth_label: str = "ground truth"
     systems: str = "GC"
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lidar: Optional[Path] = Field(None, description="ROS1/ROS2 bag, KITTI .bin folder or PCD files")
+    lidar_rate_hz: float = Field(10.0, gt=0, description="frame rate of files without time stamps")
+    T_body_lidar: Optional[Extrinsic] = None
+    city_model: Optional[Path] = Field(None, description="GeoJSON footprints or an OSM extract (.osm.pbf)")
+    city_default_height_m: float = Field(10.0, gt=0, description="OSM buildings without a height")
+    enu_origin: Optional[tuple[float, float, float]] = Field(
+        None, description="lat_deg, lon_deg, h_m of the local frame (default: the rover's approximate position)")
 
     @field_validator("systems")
     @classmethod
@@ -95,6 +122,37 @@ class PerceptionSettings(_Model):
     skyplots: int = Field(3, ge=0, le=20)
 
 
+class CityNlos(str, Enum):
+    NONE = "none"
+    UNCORRECTED = "uncorrected"
+    ALL = "all"
+
+
+class FusionSettings(_Model):
+    """LiDAR odometry + city-model priors + ray-cast NLOS elimination (``fusion_*`` methods).
+
+    ``enabled``: None runs fusion whenever the dataset has LiDAR and a city model.
+    ``pseudorange_mode``: None uses double differences when there is a base station, else the
+    (LiDAR-corrected) undifferenced pseudoranges. ``city_model_nlos``: which signals the model
+    hides from the current antenna estimate are dropped ('uncorrected': those the LiDAR
+    perception did not correct). ``batch_passes``: match / solve rounds of ``fusion_batch``.
+    ``covariance``: the calibrated city-model match covariance (``pgnss calibrate`` fits it).
+    """
+
+    enabled: Optional[bool] = None
+    lidar_topic: str = "/lidar/points"
+    pseudorange_mode: Optional[PseudorangeMode] = None
+    city_model_nlos: CityNlos = CityNlos.ALL
+    use_city_model_priors: bool = True
+    batch_passes: int = Field(3, ge=1, le=20)
+    prior_robust: RobustSettings = RobustSettings(kernel=Kernel.HUBER, k=1.345)
+    odometry: OdometrySettings = OdometrySettings()
+    matching: MatchSettings = MatchSettings()
+    features: FeatureSettings = FeatureSettings()
+    covariance: MatchCovarianceModel = MatchCovarianceModel()
+    plots_every: int = Field(5, ge=1, description="covariance ellipse every n-th prior in the plot")
+
+
 class RunConfig(_Model):
     name: Optional[str] = None
     dataset: Dataset = Dataset()
@@ -102,6 +160,7 @@ class RunConfig(_Model):
     snapshot: SnapshotSettings = SnapshotSettings()
     graph: GraphSettings = GraphSettings()
     perception: PerceptionSettings = PerceptionSettings()
+    fusion: FusionSettings = FusionSettings()
     plots: bool = True
 
     @property
@@ -143,6 +202,8 @@ def load_run_config(path: str | Path | None) -> RunConfig:
     ds.rover_obs = res(ds.rover_obs)
     ds.nav = [res(n) for n in ds.nav]
     ds.base_obs = res(ds.base_obs)
+    ds.lidar = res(ds.lidar)
+    ds.city_model = res(ds.city_model)
     if ds.truth and not _looks_like_point(ds.truth):
         ds.truth = str(res(Path(ds.truth)))
     if ds.kind == DatasetKind.SIMULATED and ds.scenario is None:
@@ -150,7 +211,7 @@ def load_run_config(path: str | Path | None) -> RunConfig:
     if ds.kind == DatasetKind.RINEX:
         if ds.rover_obs is None or not ds.nav:
             raise ConfigError(f"{p}: a 'rinex' dataset needs dataset.rover_obs and dataset.nav")
-        for q in [ds.rover_obs, *ds.nav] + ([ds.base_obs] if ds.base_obs else []):
+        for q in ([ds.rover_obs, *ds.nav] + [x for x in (ds.base_obs, ds.lidar, ds.city_model) if x]):
             if not q.exists():
                 raise ConfigError(f"{p}: dataset file not found: {q}")
     if Method.DGNSS in cfg.methods and ds.kind == DatasetKind.RINEX and ds.base_obs is None:

@@ -222,7 +222,115 @@ class RunPipeline:
                     except SolverError as exc:
                         errors[m.value] = str(exc)
                         log.error("%s: %s", m.value, exc)
+        self.fusion = None
+        fusion_methods = [m for m in (Method.FUSION_BATCH, Method.FUSION_FIXED_LAG) if m in cfg.methods]
+        if fusion_methods:
+            why = self._fusion_unavailable(data, wls_sol)
+            if why:
+                for m in fusion_methods:
+                    errors[m.value] = why
+            else:
+                try:
+                    self._fusion(rc, bc, wls_sol, data, frame, fusion_methods, results, errors)
+                except (SolverError, PgnssError) as exc:
+                    for m in fusion_methods:
+                        errors.setdefault(m.value, str(exc))
+                    log.error("fusion: %s", exc)
         return self._write(data, results, errors, frame)
+
+    def _fusion_unavailable(self, data: DatasetBundle, wls_sol) -> str:
+        f = self.cfg.fusion
+        if data.bag is None or not Path(data.bag).exists():
+            why = "no LiDAR in this dataset (fusion needs a bag, KITTI folder or PCD files)"
+        elif not data.footprints:
+            why = "no city model in this dataset (fusion needs dataset.city_model)"
+        elif wls_sol is None or not np.any(wls_sol.available):
+            why = "no epoch has a snapshot fix to start from"
+        else:
+            return ""
+        if f.enabled:
+            raise PgnssError(f"fusion.enabled is true but {why}")
+        return why
+
+    def _fusion(self, rc, bc, wls_sol, data: DatasetBundle, frame: EnuFrame, methods, results, errors) -> None:
+        from .fusion.estimators import NlosGate, run_fusion_fixed_lag, solve_fusion_batch
+        from .fusion.frontend import LidarFrontEnd
+
+        f = self.cfg.fusion
+        mode = f.pseudorange_mode or (PseudorangeMode.DOUBLE_DIFFERENCE if bc is not None
+                                      else PseudorangeMode.UNDIFFERENCED)
+        g = self.cfg.graph.model_copy(update={"pseudorange_mode": mode})
+        base_epochs = self._epochs(rc, bc, wls_sol, data, g)
+        t_ep = np.array([e.t_s for e in base_epochs])
+        fp, scans, feats = self._odometry(data, t_ep)
+        fe = LidarFrontEnd(fp, t_ep, data.R_body_lidar, data.t_body_lidar_m, data.footprints,
+                           f.odometry, f.matching, f.features, f.covariance,
+                           (f.prior_robust.kernel, f.prior_robust.k), f.use_city_model_priors, scans, feats)
+        perc = self.perception
+        ex = perc.excess_m if perc is not None else None
+        var = perc.extra_var_m2 if perc is not None else None
+        systems = wls_sol.clock_systems
+        self.fusion = {"frontend": fe, "priors": {}, "mode": mode.value, "odometry": fp}
+        forward = None
+        # the online pass first: the batch starts its matching from it
+        for m in sorted(methods, key=lambda m: m != Method.FUSION_FIXED_LAG):
+            gate = NlosGate(base_epochs, ex, var, fe, frame, f.city_model_nlos.value)
+            self.progress(m.value, 0.0)
+            try:
+                if m == Method.FUSION_BATCH:
+                    est, priors = solve_fusion_batch(gate, fe, g, frame, data.lever_arm_m, systems,
+                                                     f.batch_passes, progress=lambda x: self.progress(m.value, x),
+                                                     initial=forward)
+                    self.fusion["gate"] = gate
+                else:
+                    est, priors = run_fusion_fixed_lag(gate, fe, g, frame, data.lever_arm_m, systems,
+                                                       progress=lambda x: self.progress(m.value, x))
+                    forward = est
+                    self.fusion.setdefault("gate", gate)
+            except SolverError as exc:
+                errors[m.value] = str(exc)
+                log.error("%s: %s", m.value, exc)
+                continue
+            self.fusion["priors"][m.value] = priors
+            results[m.value] = _graph_result(m.value, est, mode, base_epochs)
+            filt = results[m.value].filter_result
+            if filt is not None:
+                results[filt.name] = filt
+
+    def _odometry(self, data: DatasetBundle, t_ep: np.ndarray):
+        """KISS-ICP over the dataset's LiDAR, cached next to the simulated data (or in the cache
+        folder) by a key of the frames, the settings and the epochs."""
+        from .datasets.lidar_files import iter_frames
+        from .fusion.frontend import load_scans, prepare_scans, save_scans
+        from .lidar.odometry import run_kiss_icp
+
+        f = self.cfg.fusion
+        src = Path(data.bag)
+        files = sorted(src.rglob("*")) if src.is_dir() else [src]
+        stamp = "|".join(f"{q.name}:{q.stat().st_size}:{int(q.stat().st_mtime)}" for q in files if q.is_file())
+        key = hashlib.sha256((stamp + f.odometry.model_dump_json() + f.features.model_dump_json()
+                              + f.lidar_topic + str(self.cfg.dataset.lidar_rate_hz)
+                              + hashlib.sha256(np.round(t_ep, 3).tobytes()).hexdigest()
+                              + __version__).encode()).hexdigest()[:16]
+        path = cache_dir() / "odometry" / f"{key}.npz"
+        if path.exists():
+            try:
+                log.info("reusing the LiDAR odometry in %s", path)
+                return load_scans(path)
+            except Exception as exc:  # a damaged cache is recomputed, never trusted
+                log.warning("odometry cache %s unreadable (%s); recomputing", path, exc)
+        n_expected = int((t_ep[-1] - t_ep[0] + 1.0) * self.cfg.dataset.lidar_rate_hz) if len(t_ep) else None
+        self.progress("lidar odometry", 0.0)
+        fp = run_kiss_icp(iter_frames(src, f.lidar_topic, self.cfg.dataset.lidar_rate_hz), f.odometry,
+                          keep_near_s=t_ep, progress=lambda x: self.progress("lidar odometry", x),
+                          n_expected=n_expected)
+        if len(fp) < 2:
+            raise PgnssError(f"{src}: LiDAR odometry registered {len(fp)} frames; "
+                             + (fp.skipped[0] if fp.skipped else "no frames"))
+        scans, feats = prepare_scans(fp, f.features)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_scans(path, fp, scans, feats)
+        return fp, scans, feats
 
     def _perception_on(self, data: DatasetBundle) -> bool:
         p = self.cfg.perception
@@ -268,8 +376,8 @@ class RunPipeline:
                                              hdop=sol.hdop)
         return apply_corrections(epochs, perc.excess_m, perc.extra_var_m2)
 
-    def _epochs(self, rc, bc, wls_sol, data):
-        g = self.cfg.graph
+    def _epochs(self, rc, bc, wls_sol, data, g=None):
+        g = g or self.cfg.graph
         corr = var = None
         if g.pseudorange_mode == PseudorangeMode.DOUBLE_DIFFERENCE:
             if bc is None:

@@ -64,6 +64,13 @@ class FixedLagEstimator:
         self.smoothed: dict[int, EpochEstimate] = {}  # ... and once it left the window (lag_s later)
         self._window: list[tuple[int, float]] = []
 
+    def predict_pose(self, dt_s: float) -> gtsam.Pose3 | None:
+        """Constant-velocity prediction of the pose ``dt_s`` after the last epoch (None before the first)."""
+        if self.last is None:
+            return None
+        p = self.last.pose.translation() + self.last.vel_enu * dt_s
+        return gtsam.Pose3(self.last.pose.rotation(), gtsam.Point3(*p))
+
     def _guess(self, ep: GnssEpoch, dt: float) -> tuple[StateGuess, bool]:
         """Prediction from the last estimate; a clock jump seen in the snapshot resets the clock."""
         prev = StateGuess(self.last.pose, self.last.vel_enu, dict(self.last.clocks_s), self.last.drift_s_s)
@@ -77,8 +84,12 @@ class FixedLagEstimator:
                                else g.clocks_s[sy]) for sy in g.clocks_s}
         return g, jump
 
-    def process(self, ep: GnssEpoch, extra: gtsam.NonlinearFactorGraph | None = None) -> EpochEstimate:
-        """Add the next epoch; returns the smoother's estimate of it after the update."""
+    def process(self, ep: GnssEpoch, extra: gtsam.NonlinearFactorGraph | None = None,
+                pose_guess: gtsam.Pose3 | None = None) -> EpochEstimate:
+        """Add the next epoch; returns the smoother's estimate of it after the update.
+
+        ``pose_guess`` replaces the constant-velocity prediction of the new pose (for example the
+        last pose composed with the LiDAR odometry)."""
         t0 = time.perf_counter()
         b = self.builder
         self.k += 1
@@ -94,6 +105,8 @@ class FixedLagEstimator:
             if dt <= 0:
                 raise SolverError(f"epochs must come in time order (t={ep.t_s} after {self._last_t})")
             guess, jump = self._guess(ep, dt)
+            if pose_guess is not None:
+                guess.pose = pose_guess
             graph.push_back(b.motion_factors(k - 1, k, dt))
             values.insert(b.motion_values(k - 1))
             if jump:

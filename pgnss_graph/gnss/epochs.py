@@ -166,23 +166,25 @@ def apply_corrections(epochs: list[GnssEpoch], excess_m: np.ndarray, extra_var_m
     """Epochs with per-record NLOS corrections applied: pr - excess, variance + extra; records
     with infinite extra variance are dropped. ``excess_m``/``extra_var_m2`` are indexed like the
     code observables the epochs came from."""
+    return [correct_epoch(e, excess_m[e.rec_index], extra_var_m2[e.rec_index]) for e in epochs]
+
+
+def correct_epoch(e: GnssEpoch, excess_m: np.ndarray, extra_var_m2: np.ndarray) -> GnssEpoch:
+    """One epoch with corrections (n,) per satellite of the epoch (see :func:`apply_corrections`)."""
     import dataclasses
 
-    out = []
-    for e in epochs:
-        ex, var = excess_m[e.rec_index], extra_var_m2[e.rec_index]
-        keep = np.isfinite(var)
-        arrays = {}
-        for f in dataclasses.fields(e):
-            v = getattr(e, f.name)
-            if isinstance(v, np.ndarray) and v.shape[:1] == (e.n,) and f.name != "spp_ecef_m":
-                arrays[f.name] = v[keep]
-        ne = dataclasses.replace(e, **arrays)
-        ne.pr_m = ne.pr_m - ex[keep]
-        ne.pr_sigma_m = np.sqrt(ne.pr_sigma_m**2 + var[keep])
-        if ne.sd_m is not None:
-            ne.sd_m = ne.sd_m - ex[keep]
-            ne.sd_sigma_m = np.sqrt(ne.sd_sigma_m**2 + var[keep])
-        ne.correction_m = ne.correction_m + ex[keep]
-        out.append(ne)
-    return out
+    ex, var = np.asarray(excess_m, float), np.asarray(extra_var_m2, float)
+    keep = np.isfinite(var)
+    arrays = {}
+    for f in dataclasses.fields(e):
+        v = getattr(e, f.name)
+        if isinstance(v, np.ndarray) and v.shape[:1] == (e.n,) and f.name != "spp_ecef_m":
+            arrays[f.name] = v[keep]
+    ne = dataclasses.replace(e, **arrays)
+    ne.pr_m = ne.pr_m - ex[keep]
+    ne.pr_sigma_m = np.sqrt(ne.pr_sigma_m**2 + var[keep])
+    if ne.sd_m is not None:
+        ne.sd_m = ne.sd_m - ex[keep]
+        ne.sd_sigma_m = np.sqrt(ne.sd_sigma_m**2 + var[keep])
+    ne.correction_m = ne.correction_m + ex[keep]
+    return ne

@@ -1,0 +1,101 @@
+"""Building footprints from OpenStreetMap extracts (``.osm.pbf``, ``.osm``) through pyosmium.
+
+pyosmium (libosmium) assembles closed ``building`` ways and multipolygon relations into areas;
+each outer ring becomes a :class:`Footprint` (inner courtyards are not holes in an extruded
+prism, so they are dropped, which a LiDAR at street level cannot tell apart). Heights, in the
+order OSM mappers use them: ``height`` / ``building:height`` (metres, units stripped), else
+``building:levels`` (+ ``roof:levels``) x 3 m, else ``default_height_m``; bases from
+``min_height`` or ``building:min_level`` x 3 m. How many heights came from each source is
+returned, since most OSM buildings carry no height at all.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputFileError
+from ..frames import EnuFrame, ecef_to_geodetic, geodetic_to_ecef
+from .footprints import LEVEL_HEIGHT_M, Footprint
+
+_NUMBER = re.compile(r"^\s*([0-9]+(?:\.[0-9]+)?)\s*(m|meters|metres)?\s*$")
+
+
+@dataclass
+class OsmBuildings:
+    footprints: list[Footprint]
+    height_sources: dict[str, int] = field(default_factory=dict)
+    skipped: list[str] = field(default_factory=list)
+
+
+def _metres(v: str | None) -> float | None:
+    if v is None:
+        return None
+    m = _NUMBER.match(v.replace(",", "."))
+    return float(m.group(1)) if m else None
+
+
+def building_height_m(tags: dict[str, str], default_height_m: float) -> tuple[float, float, str]:
+    """(base, top, source) of a building from its OSM tags, metres above ground."""
+    base = _metres(tags.get("min_height"))
+    if base is None:
+        lv = _metres(tags.get("building:min_level"))
+        base = lv * LEVEL_HEIGHT_M if lv is not None else 0.0
+    for key in ("height", "building:height"):
+        h = _metres(tags.get(key))
+        if h is not None and h > base:
+            return base, h, key
+    lv = _metres(tags.get("building:levels"))
+    if lv is not None and lv > 0:
+        roof = _metres(tags.get("roof:levels")) or 0.0
+        return base, base + (lv + roof) * LEVEL_HEIGHT_M, "building:levels"
+    return base, base + default_height_m, "default"
+
+
+def read_osm_buildings(path: str | Path, frame: EnuFrame, default_height_m: float = 10.0,
+                       ground_height_m: float | None = None) -> OsmBuildings:
+    """Footprints (ENU metres of ``frame``) of every building in an OSM file.
+
+    ``ground_height_m``: ellipsoidal height of the ground, so that footprints sit on it in ENU
+    (default: the frame origin's height, i.e. base 0 in ENU).
+    """
+    import osmium
+
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(p, "OSM file not found")
+    z0 = 0.0 if ground_height_m is None else ground_height_m - float(ecef_to_geodetic(frame.origin_ecef_m)[2])
+    out = OsmBuildings([])
+    try:
+        proc = osmium.FileProcessor(str(p)).with_areas().with_filter(osmium.filter.KeyFilter("building"))
+        for obj in proc:
+            if not obj.is_area():
+                continue
+            tags = {t.k: t.v for t in obj.tags}
+            base, top, src = building_height_m(tags, default_height_m)
+            for j, ring in enumerate(obj.outer_rings()):
+                ll = np.array([(n.lat, n.lon) for n in ring], float)
+                if len(ll) < 4:
+                    out.skipped.append(f"area {obj.id}: ring with {len(ll)} nodes")
+                    continue
+                ecef = geodetic_to_ecef(np.deg2rad(ll[:, 0]), np.deg2rad(ll[:, 1]), np.zeros(len(ll)))
+                xy = frame.to_enu(ecef)[:, :2]
+                try:
+                    fp = Footprint(xy, z0 + base, z0 + top, ident=f"osm{obj.orig_id()}"
+                                   + (f"_{j}" if j else ""), kind=tags.get("building", "building"))
+                except ValueError as exc:
+                    out.skipped.append(f"area {obj.id}: {exc}")
+                    continue
+                out.footprints.append(fp)
+                out.height_sources[src] = out.height_sources.get(src, 0) + 1
+    except RuntimeError as exc:  # libosmium's parse errors
+        raise InputFileError(p, f"cannot read as OpenStreetMap data ({exc})") from None
+    if not out.footprints:
+        raise InputFileError(p, "no building footprints in this OSM file")
+    return out
+
+
+__all__ = ["read_osm_buildings", "building_height_m", "OsmBuildings"]

@@ -1,0 +1,206 @@
+"""Scan-to-model matching: an absolute LiDAR pose from ICP against the city model.
+
+The model is sampled into a point cloud with exact normals: façades of the extruded footprints
+(up to ``max_wall_height_m`` above their base, as a street-level LiDAR sees no higher) and, when
+``ground`` is set, the ground between the buildings at the footprints' median base height.
+A scan is projected with the initial guess (GNSS or the previous estimate), registered by
+Open3D's point-to-plane ICP with a Tukey kernel (cars, trees and people are not in the map),
+coarse to fine, and the result is gated (Shetty & Gao, Fig. 5 shows ICP sliding along
+featureless walls and falling into local minima):
+
+- fitness (share of scan points with a model point within the final correspondence distance),
+- inlier RMSE (relative to the final correspondence distance: a uniform spread of residuals
+  within it gives 0.58),
+- jump: the distance between the guess and the match (horizontal: the guess's height is first
+  levelled on the model's ground),
+- the feature covariance of the matched features (``lidar.features``): a match whose largest
+  standard deviation exceeds ``max_sigma_m`` constrains too little to be a prior.
+
+Everything is in the map (ENU) frame of the footprints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+import shapely
+from scipy.spatial import cKDTree
+
+from .._open3d import open3d
+from ..lidar.features import Features, FeatureSettings, SURFACE, feature_information
+from .footprints import Footprint
+from .mesh import extrude
+
+
+class MatchSettings(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    spacing_m: float = 0.75
+    max_wall_height_m: float = 25.0
+    ground: bool = True
+    ground_spacing_m: float = 1.5
+    radius_m: float = 50.0
+    scan_voxel_m: float = 0.8
+    max_correspondence_m: tuple[float, ...] = (4.0, 1.6, 0.8)
+    iterations: int = 15
+    tukey_k_m: float = 0.5
+    min_fitness: float = 0.35
+    max_rmse_ratio: float = 0.65  # inlier RMSE / final correspondence distance
+    max_jump_m: float = 8.0
+    feature_inlier_m: float = 0.4
+    min_features: int = 30
+    max_sigma_m: float = 3.0
+
+
+@dataclass
+class ModelMatch:
+    """Result of one scan-to-model match.
+
+    Attributes
+    ----------
+    ok : passed every gate
+    reason : why not ('' when ok)
+    T_map_lidar : (4, 4) matched LiDAR pose in the map frame
+    fitness, rmse_m, jump_m : ICP quality and distance from the guess
+    info_map : (3, 3) feature information (before calibration) of the matched features, map frame
+    n_features : features with a model correspondence
+    """
+
+    ok: bool
+    reason: str
+    T_map_lidar: np.ndarray
+    fitness: float = 0.0
+    rmse_m: float = float("inf")
+    jump_m: float = float("inf")
+    info_map: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    n_features: int = 0
+
+
+class ModelCloud:
+    """The city model as a point cloud with normals, for ICP."""
+
+    def __init__(self, footprints: list[Footprint], s: MatchSettings | None = None) -> None:
+        self.s = s or MatchSettings()
+        pts, nrm = _sample_walls(footprints, self.s.spacing_m, self.s.max_wall_height_m)
+        if self.s.ground and footprints:
+            gp = _sample_ground(footprints, self.s.ground_spacing_m, pad_m=self.s.radius_m)
+            pts = np.vstack([pts, gp])
+            nrm = np.vstack([nrm, np.tile([0.0, 0.0, 1.0], (len(gp), 1))])
+        self.points = pts
+        self.normals = nrm
+        self.ground_z_m = (float(np.median([f.base_m for f in footprints]))
+                           if self.s.ground and footprints else None)
+        self._tree = cKDTree(pts[:, :2]) if len(pts) else None
+
+    def __len__(self) -> int:
+        return int(len(self.points))
+
+    def near(self, xy: np.ndarray, radius_m: float) -> np.ndarray:
+        if self._tree is None:
+            return np.zeros(0, int)
+        return np.asarray(self._tree.query_ball_point(np.asarray(xy, float)[:2], radius_m), int)
+
+
+def _sample_walls(footprints, spacing, max_h) -> tuple[np.ndarray, np.ndarray]:
+    _, walls = extrude(footprints)
+    pts, nrm = [], []
+    for i in range(len(walls)):
+        L = float(walls.length_m[i])
+        top = min(float(walls.z1[i]), float(walls.z0[i]) + max_h)
+        s = (np.arange(max(int(L / spacing), 1)) + 0.5) * (L / max(int(L / spacing), 1))
+        z = np.arange(float(walls.z0[i]) + 0.5 * spacing, top, spacing)
+        if z.size == 0:
+            continue
+        d = (walls.p1[i] - walls.p0[i]) / max(L, 1e-9)
+        ss, zz = np.meshgrid(s, z)
+        xy = walls.p0[i] + ss.reshape(-1, 1) * d
+        pts.append(np.column_stack([xy, zz.ravel()]))
+        nrm.append(np.tile(walls.normal[i], (xy.shape[0], 1)))
+    if not pts:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.vstack(pts), np.vstack(nrm)
+
+
+def _sample_ground(footprints, spacing, pad_m) -> np.ndarray:
+    allxy = np.vstack([f.xy_m for f in footprints])
+    lo, hi = allxy.min(axis=0) - pad_m, allxy.max(axis=0) + pad_m
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], spacing), np.arange(lo[1], hi[1], spacing))
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    inside = np.zeros(len(xy), bool)
+    for f in footprints:
+        inside |= shapely.contains_xy(shapely.Polygon(f.xy_m), xy[:, 0], xy[:, 1])
+    z = float(np.median([f.base_m for f in footprints]))
+    xy = xy[~inside]
+    return np.column_stack([xy, np.full(len(xy), z)])
+
+
+def _level_on_ground(T: np.ndarray, pts: np.ndarray, ground_z_m: float) -> np.ndarray:
+    """The guess with its height moved so the scan's ground (the low points within 15 m) lies on
+    the model's ground: GNSS heights are often off by more than the ICP's reach."""
+    q = pts @ T[:3, :3].T  # levelled by the guess's attitude, translation aside
+    near = np.hypot(q[:, 0], q[:, 1]) < 15.0
+    if near.sum() < 50:
+        return T
+    z = q[near, 2]
+    low = z[z < np.percentile(z, 30)]
+    out = T.copy()
+    out[2, 3] = ground_z_m - float(np.median(low))
+    return out
+
+
+def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: np.ndarray,
+               features: Features | None = None, feat_settings: FeatureSettings | None = None) -> ModelMatch:
+    """Register a scan (LiDAR frame, (n, 3)) against the model from an initial guess."""
+    o3d = open3d()
+    s = model.s
+    reg = o3d.pipelines.registration
+    T0 = np.asarray(T_map_lidar_guess, float)
+    pts = np.asarray(scan_lidar_m, float)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) < 100:
+        return ModelMatch(False, f"scan has {len(pts)} finite points", T0)
+    idx = model.near(T0[:3, 3], s.radius_m)
+    if idx.size < 1000:
+        return ModelMatch(False, f"only {idx.size} model points within {s.radius_m:.0f} m of the guess", T0)
+    if model.ground_z_m is not None:
+        T0 = _level_on_ground(T0, pts, model.ground_z_m)
+    tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model.points[idx]))
+    tgt.normals = o3d.utility.Vector3dVector(model.normals[idx])
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(s.scan_voxel_m)
+    T = T0.copy()
+    res = None
+    for dist in s.max_correspondence_m:
+        est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=max(s.tukey_k_m, 0.5 * dist)))
+        res = reg.registration_icp(src, tgt, dist, T, est,
+                                   reg.ICPConvergenceCriteria(max_iteration=s.iterations))
+        T = np.asarray(res.transformation)
+    fitness, rmse = float(res.fitness), float(res.inlier_rmse)
+    jump = float(np.linalg.norm(T[:2, 3] - T0[:2, 3]))
+    out = ModelMatch(True, "", T, fitness, rmse, jump)
+    if not np.isfinite(T).all():
+        out.ok, out.reason = False, "ICP returned a non-finite pose"
+    elif fitness < s.min_fitness:
+        out.ok, out.reason = False, f"fitness {fitness:.2f} < {s.min_fitness}"
+    elif rmse > s.max_rmse_ratio * s.max_correspondence_m[-1]:
+        out.ok, out.reason = False, (f"inlier RMSE {rmse:.2f} m > {s.max_rmse_ratio} x the "
+                                     f"{s.max_correspondence_m[-1]} m correspondence distance")
+    elif jump > s.max_jump_m:
+        out.ok, out.reason = False, f"jump {jump:.1f} m from the guess > {s.max_jump_m} m"
+    if features is not None:
+        f = features.transformed(T[:3, :3], T[:3, 3])
+        tree = cKDTree(model.points[idx])
+        dd, nn = tree.query(f.points, distance_upper_bound=s.feature_inlier_m)
+        hit = np.isfinite(dd)
+        nn = np.where(hit, nn, 0)
+        # a surface must agree with the model's normal there; an edge needs only to lie on it
+        agree = np.abs(np.einsum("ij,ij->i", f.axis, model.normals[idx][nn])) > 0.8
+        hit &= np.where(f.kind == SURFACE, agree, True)
+        out.n_features = int(hit.sum())
+        out.info_map = feature_information(f.subset(hit), feat_settings)
+        if out.ok and out.n_features < s.min_features:
+            out.ok, out.reason = False, f"{out.n_features} features match the model (< {s.min_features})"
+    return out
+
+
+__all__ = ["MatchSettings", "ModelMatch", "ModelCloud", "match_scan"]

@@ -1,0 +1,1 @@
+"""LiDAR odometry (KISS-ICP) and the scan features whose geometry sets LiDAR covariances."""
