@@ -24,7 +24,7 @@ import yaml
 
 from . import __version__
 from .config import DatasetKind, Method, RunConfig
-from .errors import PgnssError, SolverError
+from .errors import InputFileError, PgnssError, SolverError
 from .estimators.batch import solve_batch
 from .estimators.fixed_lag import run_fixed_lag
 from .estimators.result import TrajectoryEstimate
@@ -145,8 +145,50 @@ def load_dataset(cfg: RunConfig, progress: Progress) -> DatasetBundle:
     if base is not None and bpos is None:
         raise PgnssError(f"{ds.base_obs}: no APPROX POSITION XYZ; give dataset.base_pos_ecef_m")
     truth = read_trajectory(ds.truth) if ds.truth else None
-    return DatasetBundle(cfg.run_name, ds.rover_obs, rover, nav, base, bpos, truth, ds.truth_label,
-                         ds.systems, np.array(ds.lever_arm_m), None)
+    bundle = DatasetBundle(cfg.run_name, ds.rover_obs, rover, nav, base, bpos, truth, ds.truth_label,
+                           ds.systems, np.array(ds.lever_arm_m), None)
+    if ds.enu_origin is not None:
+        lat, lon, h = ds.enu_origin
+        bundle.frame = EnuFrame.at_geodetic(np.deg2rad(lat), np.deg2rad(lon), h)
+    elif ds.city_model is not None:
+        x0 = rover.header.approx_pos_ecef_m
+        if x0 is None or not np.any(x0):
+            raise PgnssError(f"{ds.rover_obs}: no APPROX POSITION XYZ to place the city model; "
+                             "give dataset.enu_origin")
+        bundle.frame = EnuFrame.at(np.asarray(x0, float))
+    if ds.city_model is not None:
+        bundle.footprints = read_city_model(ds.city_model, bundle.frame, ds.city_default_height_m)
+        bundle.footprints_xy = [f.xy_m for f in bundle.footprints]
+    if ds.lidar is not None:
+        if not Path(ds.lidar).exists():
+            raise InputFileError(Path(ds.lidar), "LiDAR source not found (dataset.lidar)")
+        bundle.bag = Path(ds.lidar)
+        ext = ds.T_body_lidar
+        if ext is None:
+            log.warning("dataset.T_body_lidar not given: the LiDAR is taken at the body origin, "
+                        "axes aligned")
+            from .config import Extrinsic
+
+            ext = Extrinsic()
+        bundle.R_body_lidar = ext.rotation_matrix()
+        bundle.t_body_lidar_m = np.array(ext.translation_m, float)
+    return bundle
+
+
+def read_city_model(path: Path, frame: EnuFrame, default_height_m: float) -> list:
+    """Footprints with heights from GeoJSON (``.geojson``/``.json``) or an OpenStreetMap extract
+    (``.osm``, ``.osm.pbf``, ``.pbf``), chosen by the file name."""
+    name = Path(path).name.lower()
+    if name.endswith((".osm", ".pbf", ".osm.bz2")):
+        from .citymodel.osm import read_osm_buildings
+
+        b = read_osm_buildings(path, frame, default_height_m)
+        log.info("%s: %d buildings (heights: %s); %d skipped", path, len(b.footprints),
+                 ", ".join(f"{k} {v}" for k, v in sorted(b.height_sources.items())), len(b.skipped))
+        return b.footprints
+    from .citymodel.footprints import read_geojson
+
+    return read_geojson(path, frame)
 
 
 class RunPipeline:
@@ -236,6 +278,8 @@ class RunPipeline:
                     for m in fusion_methods:
                         errors.setdefault(m.value, str(exc))
                     log.error("fusion: %s", exc)
+        # kept for library callers (calibration, notebooks)
+        self.data, self.results, self.frame = data, results, frame
         return self._write(data, results, errors, frame)
 
     def _fusion_unavailable(self, data: DatasetBundle, wls_sol) -> str:
@@ -311,7 +355,7 @@ class RunPipeline:
         key = hashlib.sha256((stamp + f.odometry.model_dump_json() + f.features.model_dump_json()
                               + f.lidar_topic + str(self.cfg.dataset.lidar_rate_hz)
                               + hashlib.sha256(np.round(t_ep, 3).tobytes()).hexdigest()
-                              + __version__).encode()).hexdigest()[:16]
+                              + __version__ + _source_digest()).encode()).hexdigest()[:16]
         path = cache_dir() / "odometry" / f"{key}.npz"
         if path.exists():
             try:
@@ -437,6 +481,9 @@ class RunPipeline:
                    "pgnss_graph": __version__}
         if table2:
             metrics["nlos_epochs"] = table2
+        fusion_block, fusion_plots = self._fusion_outputs(data, results, frame)
+        if fusion_block:
+            metrics["fusion"] = fusion_block
         with atomic_write(out / "metrics.json") as f:
             json.dump(metrics, f, indent=2)
         plots = []
@@ -446,6 +493,7 @@ class RunPipeline:
 
         if self.perception is not None and self.cfg.plots:
             plots += self._skyplots(data)
+        plots += fusion_plots
         write_report(out / "report.md", data.name, metrics, stats, plots, data.truth_label)
         return RunResult(out, stats, errors, metrics)
 
@@ -474,6 +522,83 @@ class RunPipeline:
                                                                      "availability")}
                 table2[name]["n_epochs"] = st.n_epochs
         return block, table2
+
+    def _fusion_outputs(self, data, results, frame) -> tuple[dict | None, list[Path]]:
+        """The LiDAR front end's own figures: odometry, city-model matches (errors and NEES
+        against the truth), ray-cast NLOS against the simulator's labels, next to the LiDAR's."""
+        fu = self.fusion
+        if not fu:
+            return None, []
+        from .evaluation.fusion_metrics import match_errors, match_summary, odometry_errors, truth_body_enu
+        from scipy.spatial.transform import Rotation
+
+        fe, fp = fu["frontend"], fu["odometry"]
+        block: dict = {"pseudorange_mode": fu["mode"], "city_model_nlos": self.cfg.fusion.city_model_nlos.value,
+                       "odometry": {"frames_registered": len(fp), "frames_skipped": len(fp.skipped),
+                                    "seconds_per_frame": round(float(fp.seconds_per_frame), 4),
+                                    "relative_poses": len(fe.rel), "epochs": int(fe.t_ep.size)},
+                       "matching": {}}
+        if fe.match_seconds:
+            block["matching"]["seconds_per_match"] = round(float(np.mean(fe.match_seconds)), 4)
+        ref_name = next((n for n in ("fusion_batch", "fusion_fixed_lag") if n in results), None)
+        plots: list[Path] = []
+        errs = {}
+        if ref_name is not None:
+            r = results[ref_name]
+            if r.quat_xyzw is not None and r.t_s.size == fe.t_ep.size:
+                R = Rotation.from_quat(r.quat_xyzw).as_matrix()
+                body = frame.to_enu(r.ecef_m) - np.einsum("nij,j->ni", R, data.lever_arm_m)
+                truth_body = (truth_body_enu(data.truth, r.t_s, frame, R, data.lever_arm_m)
+                              if data.truth is not None else None)
+                if truth_body is not None:
+                    block["odometry"].update(odometry_errors(list(fe.rel.values()), truth_body, R))
+                for name, pri in fu["priors"].items():
+                    ent = {"n_attempted": len(pri), "n_accepted": int(sum(pm.ok for pm in pri.values())),
+                           "rejected": _reasons(pri)}
+                    if truth_body is not None:
+                        me = match_errors(pri, r.t_s, truth_body)
+                        errs[name] = me
+                        ent.update(match_summary(me))
+                    block["matching"][name] = ent
+                if self.cfg.plots:
+                    plots += self._fusion_plots(data, fu, body, ref_name, frame, errs)
+        gate = fu.get("gate")
+        if gate is not None and data.satellites_csv is not None and data.satellites_csv.exists():
+            from .evaluation.nlos_metrics import nlos_scores, truth_labels
+
+            tn = getattr(self, "_truth_nlos", None)
+            if tn is None:
+                tn = truth_labels(data.satellites_csv, self._rc)
+            ev = gate.evaluated_rec[: tn.size]
+            cm = {"city_model": nlos_scores(gate.blocked_rec[: tn.size], tn, ev)}
+            if self.perception is not None:
+                both = ev & self.perception.evaluated
+                cm["lidar_same_signals"] = nlos_scores(self.perception.nlos, tn, both)
+            block["nlos_by_ray_casting"] = cm
+        return block, plots
+
+    def _fusion_plots(self, data, fu, body_enu, ref_name, frame, errs) -> list[Path]:
+        from .evaluation.plots import nees_over_time, priors_over_map
+
+        pdir = self.out / "plots"
+        pdir.mkdir(exist_ok=True)
+        out = []
+        pri = fu["priors"].get(ref_name) or next(iter(fu["priors"].values()), {})
+        acc = [pm for pm in pri.values() if pm.ok]
+        if acc:
+            truth_enu = (frame.to_enu(data.truth.pos_ecef_m[data.truth.available])
+                         if data.truth is not None and not data.truth.static else None)
+            out.append(priors_over_map(np.array([pm.p_body_enu_m for pm in acc]),
+                                       np.array([pm.cov_enu_m2 for pm in acc]), pdir / "city_model_priors.png",
+                                       data.footprints_xy, body_enu, truth_enu, ref_name,
+                                       f"{data.name}: city-model priors ({ref_name})",
+                                       every=self.cfg.fusion.plots_every))
+        me = errs.get(ref_name)
+        if me is not None and np.any(me.usable):
+            u = me.usable
+            out.append(nees_over_time(me.t_s[u], me.nees[u], pdir / "city_model_nees.png",
+                                      title=f"{data.name}: city-model match NEES ({ref_name})"))
+        return out
 
     def _skyplots(self, data) -> list[Path]:
         from .evaluation.plots import skyplot
@@ -570,6 +695,34 @@ def _write_tum(path: Path, r: MethodResult, frame: EnuFrame) -> None:
             qq = q[i] if np.isfinite(q[i]).all() else (0.0, 0.0, 0.0, 1.0)
             f.write(f"{r.t_s[i]:.4f} {enu[i, 0]:.4f} {enu[i, 1]:.4f} {enu[i, 2]:.4f} "
                     f"{qq[0]:.8f} {qq[1]:.8f} {qq[2]:.8f} {qq[3]:.8f}\n")
+
+
+def _source_digest() -> str:
+    """Digest of the code whose output the odometry cache holds (a changed feature extractor
+    must not reuse features computed by the old one)."""
+    from .lidar import features, odometry
+    from .fusion import frontend
+
+    h = hashlib.sha256()
+    for mod in (features, odometry, frontend):
+        h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _reasons(priors: dict) -> dict[str, int]:
+    """Counts of rejected matches by the first words of their reason."""
+    out: dict[str, int] = {}
+    for pm in priors.values():
+        if not pm.ok:
+            # the reason up to its first number: 'fitness 0.21 < 0.35' -> 'fitness'
+            words = []
+            for w in pm.reason.split():
+                if any(c.isdigit() for c in w):
+                    break
+                words.append(w.strip("(,"))
+            key = " ".join(words) or pm.reason.split(" ")[0] or "rejected"
+            out[key] = out.get(key, 0) + 1
+    return dict(sorted(out.items(), key=lambda x: -x[1]))
 
 
 def _round(v: float) -> float | None:

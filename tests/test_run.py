@@ -127,3 +127,12 @@ def test_main_job_on_the_built_in_scenario(tmp_path):
     assert m["fgo_batch"]["h_mean_m"] < 0.7 * m["fgo_batch_raw"]["h_mean_m"]  # measured 0.57
     assert m["wls_nc"]["h_mean_m"] < 0.75 * m["wls"]["h_mean_m"]  # measured 0.70
     assert m["wls_nc"]["availability"] >= m["wls"]["availability"] - 0.01
+    # issue 6: LiDAR odometry + city-model priors + ray-cast NLOS (measured 0.73 / 1.37 / 0.75 m)
+    assert m["fusion_batch"]["availability"] == 1.0
+    assert m["fusion_batch"]["h_mean_m"] <= 1.0 and m["fusion_batch"]["h_p95_m"] <= 2.5
+    assert m["fusion_fixed_lag"]["h_mean_m"] <= 1.3
+    fu = json.loads((out / "metrics.json").read_text())["fusion"]
+    assert fu["odometry"]["drift_pct_of_distance"] < 1.0  # measured 0.91
+    cm = fu["nlos_by_ray_casting"]["city_model"]
+    assert cm["recall"] >= 0.9 and cm["precision"] >= 0.6  # measured 0.99 / 0.72
+    assert (out / "plots" / "city_model_priors.png").exists() and (out / "plots" / "city_model_nees.png").exists()

@@ -30,48 +30,83 @@ class MatchCovarianceModel(BaseModel):
     on ``configs/calibration_canyon.yaml`` (a city drawn with another seed than the built-in one)."""
 
     model_config = ConfigDict(extra="forbid")
-    scale: float = Field(100.0, gt=0)
-    floor_h_m: float = Field(0.8, ge=0)
-    floor_v_m: float = Field(0.3, ge=0)
+    # `pgnss calibrate` on configs/run_calibration_canyon.yaml (208 accepted matches): the
+    # feature term's scale fits to ~0 there, because the errors are the map's (0.79 m rms per
+    # horizontal axis, the same along the weakest and the strongest feature direction: 0.78 vs
+    # 0.80 m); it stays in the model for better maps, and degenerate geometry (zero information
+    # along a corridor) still gives an unbounded covariance and a rejected prior.
+    scale: float = Field(1.75e-5, gt=0)
+    floor_h_m: float = Field(0.790, ge=0)
+    floor_v_m: float = Field(0.0114, ge=0)
 
     def covariance(self, info_map: np.ndarray) -> np.ndarray:
-        """(3, 3) stated covariance from the summed feature information (3, 3), map frame."""
+        """(3, 3) stated covariance from the summed feature information (3, 3), map frame;
+        also (N, 3, 3) -> (N, 3, 3)."""
         floor = np.diag([self.floor_h_m ** 2, self.floor_h_m ** 2, self.floor_v_m ** 2])
-        w, v = np.linalg.eigh(np.asarray(info_map, float))
-        inv = (v / np.maximum(w, 1e-12)) @ v.T  # directions without information: huge variance
-        return self.scale * inv + floor
+        return self.scale * _pseudo_inverse(np.asarray(info_map, float)) + floor
+
+
+def _pseudo_inverse(info: np.ndarray) -> np.ndarray:
+    """Inverse of symmetric information matrices (..., 3, 3); directions without information
+    (eigenvalue <= 1e-12) get a huge variance (1e12) instead of an error."""
+    w, v = np.linalg.eigh(info)
+    return np.einsum("...ij,...j,...kj->...ik", v, 1.0 / np.maximum(w, 1e-12), v)
+
+
+def _check(errors_m, infos_map) -> tuple[np.ndarray, np.ndarray]:
+    e = np.asarray(errors_m, float)
+    I = np.asarray(infos_map, float)
+    if e.ndim != 2 or e.shape[1] != 3:
+        raise ValueError(f"errors must be an (N, 3) array of map-frame metres, got shape {e.shape}")
+    if I.shape != (len(e), 3, 3):
+        raise ValueError(f"information matrices must be ({len(e)}, 3, 3), one per error, "
+                         f"got shape {I.shape}")
+    bad = ~(np.isfinite(e).all(axis=1) & np.isfinite(I).all(axis=(1, 2)))
+    if bad.any():
+        raise ValueError(f"{int(bad.sum())} of {len(e)} matches have non-finite errors or "
+                         f"information (first at index {int(np.argmax(bad))})")
+    return e, I
 
 
 def fit(errors_m: np.ndarray, infos_map: np.ndarray, start: MatchCovarianceModel | None = None
         ) -> MatchCovarianceModel:
     """Maximum-likelihood constants from match errors (N, 3) and their feature information (N, 3, 3)."""
-    e = np.asarray(errors_m, float)
-    I = np.asarray(infos_map, float)
+    e, I = _check(errors_m, infos_map)
     if len(e) < 10:
         raise ValueError(f"calibration needs at least 10 matches with ground truth, got {len(e)}")
     s0 = start or MatchCovarianceModel()
+    inv = _pseudo_inverse(I)  # the information part does not depend on the constants
 
     def model(x):
         return MatchCovarianceModel(scale=float(np.exp(x[0])), floor_h_m=float(np.exp(x[1])),
                                     floor_v_m=float(np.exp(x[2])))
 
     def nll(x):
-        m = model(x)
-        P = np.array([m.covariance(i) for i in I])
+        P = np.exp(x[0]) * inv + np.diag(np.exp(2.0 * np.array([x[1], x[1], x[2]])))
         sign, logdet = np.linalg.slogdet(P)
         return float(np.sum(logdet) + np.sum(nees(e, P)))
 
-    x0 = np.log([s0.scale, max(s0.floor_h_m, 1e-3), max(s0.floor_v_m, 1e-3)])
-    res = minimize(nll, x0, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-3, "maxiter": 2000})
-    return model(res.x)
+    # The likelihood is flat in log(scale) wherever one term dominates, so a single local search
+    # stays where it starts: start from the given model and from a decade grid of scales (with
+    # floors from the errors' own spread), keep the best.
+    h0 = max(float(np.sqrt(np.mean(e[:, :2] ** 2))), 1e-3)
+    v0 = max(float(np.sqrt(np.mean(e[:, 2] ** 2))), 1e-3)
+    starts = [np.log([s0.scale, max(s0.floor_h_m, 1e-3), max(s0.floor_v_m, 1e-3)])]
+    starts += [np.log([10.0 ** d, 0.5 * h0, 0.5 * v0]) for d in range(-6, 7, 2)]
+    best = None
+    for x0 in starts:
+        res = minimize(nll, x0, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-3, "maxiter": 2000})
+        if best is None or res.fun < best.fun:
+            best = res
+    return model(best.x)
 
 
 def consistency(errors_m: np.ndarray, infos_map: np.ndarray, m: MatchCovarianceModel) -> dict:
     """Time-average NEES, its 95 % band for 3 degrees of freedom, and whether it lies inside."""
-    e = np.asarray(errors_m, float)
-    if len(e) == 0:
+    if len(errors_m) == 0:
         return {"n": 0, "nees_mean": None, "band": None, "consistent": None}
-    P = np.array([m.covariance(i) for i in infos_map])
+    e, I = _check(errors_m, infos_map)
+    P = m.covariance(I)
     v = nees(e, P)
     lo, hi = nees_band(len(v), 3)
     mean = float(np.mean(v))

@@ -3,15 +3,21 @@
 pyosmium (libosmium) assembles closed ``building`` ways and multipolygon relations into areas;
 each outer ring becomes a :class:`Footprint` (inner courtyards are not holes in an extruded
 prism, so they are dropped, which a LiDAR at street level cannot tell apart). Heights, in the
-order OSM mappers use them: ``height`` / ``building:height`` (metres, units stripped), else
-``building:levels`` (+ ``roof:levels``) x 3 m, else ``default_height_m``; bases from
-``min_height`` or ``building:min_level`` x 3 m. How many heights came from each source is
-returned, since most OSM buildings carry no height at all.
+order OSM mappers use them: ``height`` / ``building:height`` (metres by default; ``m``,
+``ft``, ``'`` and feet-and-inches ``12'6"`` are understood, see
+:func:`~pgnss_graph.citymodel.footprints.parse_length_m`), else ``building:levels``
+(+ ``roof:levels``) x 3 m, else ``default_height_m``; bases from ``min_height`` or
+``building:min_level`` x 3 m. A value that is not a length (``height=tall``) is passed over
+for the next source. How many heights came from each source is returned, since most OSM
+buildings carry no height at all.
+
+Buildings that cannot be assembled are listed in ``OsmBuildings.skipped`` with the reason:
+most often, in an extract cut out of a bigger file, ways crossing the cut whose nodes outside
+it are missing (libosmium cannot close their ring).
 """
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,9 +25,7 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..frames import EnuFrame, ecef_to_geodetic, geodetic_to_ecef
-from .footprints import LEVEL_HEIGHT_M, Footprint
-
-_NUMBER = re.compile(r"^\s*([0-9]+(?:\.[0-9]+)?)\s*(m|meters|metres)?\s*$")
+from .footprints import LEVEL_HEIGHT_M, Footprint, parse_length_m
 
 
 @dataclass
@@ -32,14 +36,15 @@ class OsmBuildings:
 
 
 def _metres(v: str | None) -> float | None:
-    if v is None:
-        return None
-    m = _NUMBER.match(v.replace(",", "."))
-    return float(m.group(1)) if m else None
+    return parse_length_m(v)
 
 
 def building_height_m(tags: dict[str, str], default_height_m: float) -> tuple[float, float, str]:
-    """(base, top, source) of a building from its OSM tags, metres above ground."""
+    """(base, top, source) of a building from its OSM tags, metres above ground.
+
+    ``source`` is the tag the top came from (``height``, ``building:height``,
+    ``building:levels``) or ``default``. A height at or below the base is passed over.
+    """
     base = _metres(tags.get("min_height"))
     if base is None:
         lv = _metres(tags.get("building:min_level"))
@@ -69,11 +74,26 @@ def read_osm_buildings(path: str | Path, frame: EnuFrame, default_height_m: floa
         raise InputFileError(p, "OSM file not found")
     z0 = 0.0 if ground_height_m is None else ground_height_m - float(ecef_to_geodetic(frame.origin_ecef_m)[2])
     out = OsmBuildings([])
+    candidates: dict[tuple[str, int], str] = {}  # building ways/multipolygons -> why no area
+    assembled: set[tuple[str, int]] = set()
     try:
         proc = osmium.FileProcessor(str(p)).with_areas().with_filter(osmium.filter.KeyFilter("building"))
         for obj in proc:
+            if obj.is_way():
+                missing = sum(not n.location.valid() for n in obj.nodes)
+                candidates[("way", obj.id)] = (
+                    "way not closed" if not obj.is_closed() else
+                    f"{missing} of {len(obj.nodes)} nodes missing from the extract" if missing else
+                    "ring could not be assembled (invalid geometry)")
+                continue
+            if obj.is_relation():
+                if obj.tags.get("type") in ("multipolygon", "building"):
+                    candidates[("relation", obj.id)] = ("multipolygon not assembled (members "
+                                                        "missing from the extract, or open rings)")
+                continue
             if not obj.is_area():
                 continue
+            assembled.add(("way" if obj.from_way() else "relation", obj.orig_id()))
             tags = {t.k: t.v for t in obj.tags}
             base, top, src = building_height_m(tags, default_height_m)
             for j, ring in enumerate(obj.outer_rings()):
@@ -93,6 +113,9 @@ def read_osm_buildings(path: str | Path, frame: EnuFrame, default_height_m: floa
                 out.height_sources[src] = out.height_sources.get(src, 0) + 1
     except RuntimeError as exc:  # libosmium's parse errors
         raise InputFileError(p, f"cannot read as OpenStreetMap data ({exc})") from None
+    for (kind, ident), why in candidates.items():
+        if (kind, ident) not in assembled:
+            out.skipped.append(f"{kind} {ident}: {why}")
     if not out.footprints:
         raise InputFileError(p, "no building footprints in this OSM file")
     return out

@@ -8,13 +8,20 @@ Open3D's point-to-plane ICP with a Tukey kernel (cars, trees and people are not 
 coarse to fine, and the result is gated (Shetty & Gao, Fig. 5 shows ICP sliding along
 featureless walls and falling into local minima):
 
-- fitness (share of scan points with a model point within the final correspondence distance),
+- fitness (share of scan points with a model point within the final correspondence distance;
+  ground points count, and they match at any horizontal offset, so in a scene that is mostly
+  ground a wrong local minimum can pass the default 0.35, which is set for OSM-grade maps and
+  cluttered streets -- an exact map supports a much higher threshold),
 - inlier RMSE (relative to the final correspondence distance: a uniform spread of residuals
   within it gives 0.58),
 - jump: the distance between the guess and the match (horizontal: the guess's height is first
   levelled on the model's ground),
-- the feature covariance of the matched features (``lidar.features``): a match whose largest
-  standard deviation exceeds ``max_sigma_m`` constrains too little to be a prior.
+- the number of scan features (``lidar.features``) that lie on the model (``min_features``).
+
+The information of the matched features (``ModelMatch.info_map``) shows which directions the
+scene constrains; the gate on it (``max_sigma_m``: a match whose largest standard deviation
+exceeds it constrains too little to be a prior) needs the calibrated covariance
+(``calibration``), so the caller applies it (``fusion.frontend.LidarFrontEnd.match``).
 
 Everything is in the map (ENU) frame of the footprints.
 """
@@ -189,18 +196,51 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
         out.ok, out.reason = False, f"jump {jump:.1f} m from the guess > {s.max_jump_m} m"
     if features is not None:
         f = features.transformed(T[:3, :3], T[:3, 3])
-        tree = cKDTree(model.points[idx])
-        dd, nn = tree.query(f.points, distance_upper_bound=s.feature_inlier_m)
-        hit = np.isfinite(dd)
-        nn = np.where(hit, nn, 0)
-        # a surface must agree with the model's normal there; an edge needs only to lie on it
-        agree = np.abs(np.einsum("ij,ij->i", f.axis, model.normals[idx][nn])) > 0.8
-        hit &= np.where(f.kind == SURFACE, agree, True)
-        out.n_features = int(hit.sum())
-        out.info_map = feature_information(f.subset(hit), feat_settings)
+        out.n_features, out.info_map = _matched_information(model, idx, f, feat_settings)
         if out.ok and out.n_features < s.min_features:
             out.ok, out.reason = False, f"{out.n_features} features match the model (< {s.min_features})"
     return out
+
+
+def _matched_information(model: ModelCloud, idx: np.ndarray, f: Features,
+                         feat_settings: FeatureSettings | None) -> tuple[int, np.ndarray]:
+    """(count, summed information (3, 3)) of the features (map frame) that lie on the model.
+
+    The model is a set of samples (``spacing_m`` apart on walls, ``ground_spacing_m`` on the
+    ground), so a feature exactly on a model surface can be half a sample diagonal from the
+    nearest sample: candidates are searched that far beyond ``feature_inlier_m``, and a feature
+    matches when its distance to the sample's plane is within ``feature_inlier_m``. A surface
+    must also agree with the model's normal there (|cos| > 0.8, the nearest agreeing sample is
+    taken); an edge needs only to lie on the model.
+
+    A matched surface constrains the pose along the normal of the model plane it lies on (what
+    point-to-plane ICP used), so that normal, not the scan's own estimate, enters eqs. (7)-(8):
+    a scan normal leaning by up to the 37 deg the agreement test lets through would leak the
+    small across-wall variance into the along-wall direction, and a featureless corridor would
+    look constrained along its axis (Fig. 5).
+    """
+    s = model.s
+    if len(f) == 0 or idx.size == 0:
+        return 0, np.zeros((3, 3))
+    mp, mn = model.points[idx], model.normals[idx]
+    spacing = max(s.spacing_m, s.ground_spacing_m) if s.ground else s.spacing_m
+    reach = s.feature_inlier_m + 0.5 * np.sqrt(2.0) * spacing
+    k = min(8, len(mp))
+    dd, nn = cKDTree(mp).query(f.points, k=k, distance_upper_bound=reach)
+    dd, nn = dd.reshape(len(f), k), nn.reshape(len(f), k)
+    found = np.isfinite(dd)
+    nn = np.where(found, nn, 0)
+    surface = f.kind == SURFACE
+    agree = np.abs(np.einsum("fj,fkj->fk", f.axis, mn[nn])) > 0.8
+    usable = found & np.where(surface[:, None], agree, True)
+    first = np.argmax(usable, axis=1)            # nearest usable candidate (rows are sorted)
+    hit = usable[np.arange(len(f)), first]
+    j = nn[np.arange(len(f)), first]
+    normal = mn[j]
+    hit &= np.abs(np.einsum("ij,ij->i", f.points - mp[j], normal)) <= s.feature_inlier_m
+    axis = np.where(surface[:, None], normal, f.axis)
+    matched = Features(f.points, f.kind, axis, f.range_m).subset(hit)
+    return int(hit.sum()), feature_information(matched, feat_settings)
 
 
 __all__ = ["MatchSettings", "ModelMatch", "ModelCloud", "match_scan"]

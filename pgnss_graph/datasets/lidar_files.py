@@ -28,6 +28,9 @@ def iter_kitti_bins(folder: str | Path, times_file: str | Path | None = None, ra
                     t0_ns: int = 0) -> Iterator[PointCloudFrame]:
     """Frames of a folder of KITTI ``NNNNNN.bin`` scans, in file-name order."""
     d = Path(folder)
+    if not d.is_dir():
+        raise InputFileError(d, "KITTI scan folder not found" if not d.exists() else
+                             "not a folder (KITTI scans are read from a folder of NNNNNN.bin files)")
     files = sorted(d.glob("*.bin"))
     if not files:
         raise InputFileError(d, "no KITTI .bin scans in this folder")
@@ -86,10 +89,16 @@ def iter_pcd(paths: str | Path | list[Path], rate_hz: float = 10.0, t0_ns: int =
 def iter_frames(source: str | Path, topic: str = "/lidar/points", rate_hz: float = 10.0) -> Iterator[PointCloudFrame]:
     """Frames of any supported source: a ROS1/ROS2 bag, a folder of KITTI .bin or PCD files, a PCD file."""
     p = Path(source)
+    if not p.exists():
+        raise InputFileError(p, "LiDAR source not found (expected a ROS1/ROS2 bag, a folder of "
+                                "KITTI .bin or PCD files, or a .pcd file)")
     if p.is_dir() and any(p.glob("*.bin")):
         return iter_kitti_bins(p, rate_hz=rate_hz)
     if (p.is_dir() and any(p.glob("*.pcd"))) or p.suffix == ".pcd":
         return iter_pcd(p, rate_hz=rate_hz)
+    if p.is_dir() and not (p / "metadata.yaml").exists():
+        raise InputFileError(p, "folder holds no KITTI .bin or .pcd files and is not a ROS2 bag "
+                                "(no metadata.yaml)")
     return iter_pointclouds(p, topic)
 
 

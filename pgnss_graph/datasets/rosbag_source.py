@@ -60,15 +60,18 @@ def iter_pointclouds(path: str | Path, topic: str = "/lidar/points") -> Iterator
         if not conns:
             topics = sorted({c.topic for c in reader.connections})
             raise InputFileError(p, f"no topic {topic!r} in the bag (it has: {', '.join(topics)})")
-        for conn, stamp, raw in reader.messages(connections=conns):
+        for n, (conn, stamp, raw) in enumerate(reader.messages(connections=conns)):
             msg = reader.deserialize(raw, conn.msgtype)
             fields = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
             names = {f[0] for f in fields}
             if not {"x", "y", "z"} <= names:
                 raise InputFileError(p, f"PointCloud2 on {topic} has no x/y/z fields (fields: "
-                                        f"{', '.join(sorted(names))})")
-            arr = to_structured(msg.data, fields, msg.point_step, msg.width * msg.height,
-                                msg.is_bigendian)
+                                        f"{', '.join(sorted(names)) or 'none'})")
+            try:
+                arr = to_structured(msg.data, fields, msg.point_step, msg.width * msg.height,
+                                    msg.is_bigendian)
+            except ValueError as exc:  # unknown datatype, data shorter than width x height points
+                raise InputFileError(p, f"PointCloud2 message {n} on {topic}: {exc}") from None
             xyz = np.column_stack([arr["x"], arr["y"], arr["z"]]).astype(np.float64)
             t = None
             for name, scale in _TIME_FIELDS:

@@ -141,3 +141,100 @@ def skyplot(view, path: str | Path, title: str = "", truth_nlos: np.ndarray | No
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def _ellipse_xy(cov2: np.ndarray, scale: float, n: int = 48) -> np.ndarray:
+    """(n, 2) points of the ellipse x^T cov^-1 x = scale^2."""
+    w, v = np.linalg.eigh(cov2)
+    a = np.linspace(0, 2 * np.pi, n)
+    return (v @ (np.sqrt(np.maximum(w, 0))[:, None] * scale * np.vstack([np.cos(a), np.sin(a)]))).T
+
+
+def priors_over_map(prior_p_enu_m: np.ndarray, prior_cov_enu_m2: np.ndarray, path: str | Path,
+                    footprints_xy: list[np.ndarray] | None = None, track_enu: np.ndarray | None = None,
+                    truth_enu: np.ndarray | None = None, track_name: str = "fusion_batch",
+                    title: str = "", every: int = 1) -> Path:
+    """City-model priors (m, 3) with their 95 % horizontal covariance ellipses (m, 3, 3), over the
+    footprints; left the whole run (ellipses magnified 10x to be visible at that scale), right a
+    zoom at true scale around the prior with the largest ellipse."""
+    from scipy.stats import chi2
+
+    plt = _plt()
+    k95 = float(np.sqrt(chi2.ppf(0.95, 2)))
+    fig, axes = plt.subplots(1, 2, figsize=(14, 7))
+    sel = np.arange(0, len(prior_p_enu_m), max(int(every), 1))
+    if len(prior_p_enu_m):
+        big = int(np.argmax([np.trace(c[:2, :2]) for c in prior_cov_enu_m2]))
+        c = prior_p_enu_m[big, :2]
+    else:
+        c = np.zeros(2)
+    for ax, mag, zoom in ((axes[0], 10.0, False), (axes[1], 1.0, True)):
+        for xy in footprints_xy or []:
+            ring = np.vstack([xy, xy[:1]])
+            ax.fill(ring[:, 0], ring[:, 1], color="#dddddd", ec="#999999", lw=0.5)
+        if truth_enu is not None:
+            ax.plot(truth_enu[:, 0], truth_enu[:, 1], "k-", lw=1.5, alpha=0.6, label="truth")
+        if track_enu is not None:
+            ax.plot(track_enu[:, 0], track_enu[:, 1], "-", lw=0.8, color=COLORS.get(track_name), label=track_name)
+        idx = np.nonzero(np.hypot(*(prior_p_enu_m[:, :2] - c).T) < 40.0)[0] if zoom else sel
+        for i in idx:
+            e = _ellipse_xy(prior_cov_enu_m2[i][:2, :2], k95 * mag) + prior_p_enu_m[i, :2]
+            ax.plot(e[:, 0], e[:, 1], "-", color="#2ca02c", lw=0.7, alpha=0.8)
+        ax.plot(prior_p_enu_m[idx, 0], prior_p_enu_m[idx, 1], ".", ms=3, color="#2ca02c",
+                label="city-model priors (95 %" + (f", x{mag:.0f})" if mag != 1 else ")"))
+        if zoom:
+            ax.set_xlim(c[0] - 30, c[0] + 30)
+            ax.set_ylim(c[1] - 30, c[1] + 30)
+            ax.set_title("zoom at true scale, around the least constrained prior")
+        else:
+            pts = prior_p_enu_m[:, :2] if len(prior_p_enu_m) else np.zeros((1, 2))
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            pad = 0.1 * max(hi - lo) + 20.0
+            ax.set_xlim(lo[0] - pad, hi[0] + pad)
+            ax.set_ylim(lo[1] - pad, hi[1] + pad)
+            ax.set_title(title or "City-model priors and their covariance")
+        ax.set_aspect("equal")
+        ax.set_xlabel("east (m)")
+        ax.set_ylabel("north (m)")
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def nees_over_time(t_s: np.ndarray, nees: np.ndarray, path: str | Path, dof: int = 3,
+                   title: str = "", window: int = 30) -> Path:
+    """NEES of each match (dots), its running mean over ``window`` matches, the per-sample 95 %
+    chi-square interval, and the 95 % band of the time-average over the whole run."""
+    from scipy.stats import chi2
+
+    from .consistency import nees_band
+
+    plt = _plt()
+    t = np.asarray(t_s, float)
+    v = np.asarray(nees, float)
+    ok = np.isfinite(v)
+    t, v = t[ok], v[ok]
+    fig, ax = plt.subplots(figsize=(10, 4))
+    t0 = t[0] if t.size else 0.0
+    ax.semilogy(t - t0, np.maximum(v, 1e-3), ".", ms=3, color="#2ca02c", label="NEES per match")
+    if v.size >= window:
+        run = np.convolve(v, np.ones(window) / window, mode="valid")
+        ax.semilogy(t[window - 1:] - t0, run, "-", color="#1f77b4", lw=1.2, label=f"running mean ({window})")
+    lo1, hi1 = chi2.ppf([0.025, 0.975], dof)
+    ax.axhspan(lo1, hi1, color="#cccccc", alpha=0.35, label=f"95 % of chi2({dof}) per sample")
+    if v.size:
+        lo, hi = nees_band(v.size, dof)
+        ax.axhspan(lo, hi, color="#ff7f0e", alpha=0.35, label=f"95 % band of the mean ({v.size} matches)")
+        ax.axhline(float(np.mean(v)), color="#d62728", lw=1.5, label=f"time-average {np.mean(v):.2f}")
+    ax.axhline(dof, color="k", lw=0.6, ls="--")
+    ax.set_xlabel("time since start (s)")
+    ax.set_ylabel("NEES")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncol=3)
+    ax.set_title(title or "City-model match NEES")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -19,6 +19,54 @@ def _fmt(key: str, v) -> str:
     return f"{v:.2f}"
 
 
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.0f} %"
+
+
+def _fusion_section(fu: dict) -> list[str]:
+    """LiDAR odometry, city-model matches (errors, NEES band) and ray-cast NLOS."""
+    lines = ["", "## LiDAR odometry and city model", ""]
+    od = fu.get("odometry", {})
+    txt = (f"KISS-ICP registered {od.get('frames_registered')} frames ({od.get('frames_skipped')} skipped) at "
+           f"{1e3 * (od.get('seconds_per_frame') or 0):.0f} ms per frame; {od.get('relative_poses')} relative "
+           f"poses between {od.get('epochs')} GNSS epochs.")
+    if od.get("drift_pct_of_distance") is not None:
+        txt += (f" Against the truth: drift {od['drift_pct_of_distance']:.2f} % of the "
+                f"{od['distance_m']:.0f} m travelled ({od['drift_h_pct_of_distance']:.2f} % horizontal, "
+                f"{od['n_chains']} chain(s)), relative translation error median "
+                f"{100 * od['rel_trans_err_median_m']:.1f} cm, 95th {100 * od['rel_trans_err_p95_m']:.1f} cm.")
+    lines.append(txt)
+    ma = {k: v for k, v in fu.get("matching", {}).items() if isinstance(v, dict)}
+    if ma:
+        lines += ["", "Scan-to-model matches (the imperfect map), errors of the accepted priors against the "
+                  "truth, and their NEES (3 dof; consistent when the time-average lies in its 95 % band):", "",
+                  "| method | attempted | accepted | h error mean (m) | h error 95th (m) | median sigma_h (m) | "
+                  "NEES mean | 95 % band | inside 95 % ellipsoid |", "|---|---|---|---|---|---|---|---|---|"]
+        for name, m in ma.items():
+            band = m.get("nees_band_95")
+            lines.append(
+                f"| {name} | {m['n_attempted']} | {m['n_accepted']} | {_fmt('m', m.get('h_err_mean_m'))} | "
+                f"{_fmt('m', m.get('h_err_p95_m'))} | {_fmt('m', m.get('sigma_h_median_m'))} | "
+                f"{_fmt('m', m.get('nees_mean'))} | {'-' if not band else f'{band[0]:.2f}-{band[1]:.2f}'} | "
+                f"{_pct(m.get('inside_95_ellipsoid'))} |")
+        rej = next((m.get("rejected") for m in ma.values() if m.get("rejected")), None)
+        if rej:
+            lines += ["", "Rejected matches by reason: " + ", ".join(f"{k} {v}" for k, v in rej.items()) + "."]
+        sec = fu.get("matching", {}).get("seconds_per_match")
+        if sec is not None:
+            lines.append(f"One match takes {1e3 * sec:.0f} ms.")
+    nl = fu.get("nlos_by_ray_casting")
+    if nl:
+        lines += ["", f"NLOS by ray casting against the city model (mode `{fu.get('city_model_nlos')}`), at the "
+                  "fusion estimate, side by side with the LiDAR detector on the same signals:", "",
+                  "| detector | precision | recall | flagged | truly NLOS | signals |", "|---|---|---|---|---|---|"]
+        for name, m in (("city model", nl.get("city_model")), ("LiDAR", nl.get("lidar_same_signals"))):
+            if m:
+                lines.append(f"| {name} | {_fmt('m', m['precision'])} | {_fmt('m', m['recall'])} | "
+                             f"{m['n_flagged']} | {m['n_true']} | {m['n_evaluated']} |")
+    return lines
+
+
 def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str, ErrorStats],
                  plots: list[Path], truth_label: str) -> Path:
     lines = [f"# pgnss_graph run: {dataset}", ""]
@@ -61,6 +109,9 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
                 lines.append(f"| {name} | {_fmt('m', m['h_mean_m'])} | {_fmt('m', m['h_std_m'])} | "
                              f"{_fmt('m', m['h_rms_m'])} | {_fmt('availability', m['availability'])} | "
                              f"{m['n_epochs']} |")
+    fu = metrics.get("fusion")
+    if fu:
+        lines += _fusion_section(fu)
     lines += ["", "## Runtime", "", "| method | total (s) | per-epoch latency p95 (ms) |", "|---|---|---|"]
     for name, m in methods.items():
         lat = m.get("epoch_latency_p95_ms")

@@ -15,6 +15,7 @@ features), and answers per-epoch questions given a pose guess:
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 
 import gtsam
@@ -112,6 +113,7 @@ class LidarFrontEnd:
         self.scans: dict[int, np.ndarray] = scans
         self.features: dict[int, Features] = scan_features
         self.matches: dict[int, PriorMatch] = {}
+        self.match_seconds: list[float] = []  # wall time of each match() call (benchmarks, report)
 
     # -- odometry ---------------------------------------------------------------------------
     def odometry(self, k: int) -> RelativePose | None:
@@ -133,6 +135,7 @@ class LidarFrontEnd:
         """
         if self.model is None or k not in self.scans:
             return None
+        t_start = time.perf_counter()
         t_fr = self.fp.kept_t_s[k]
         T_ep = self.fp.pose_at(float(self.t_ep[k]))
         T_fr = self.fp.pose_at(float(t_fr))
@@ -170,6 +173,7 @@ class LidarFrontEnd:
                         np.asarray(T_enu_body_guess.translation()), m.fitness, m.rmse_m, m.jump_m,
                         m.n_features)
         self.matches[k] = pm
+        self.match_seconds.append(time.perf_counter() - t_start)
         return pm
 
     def prior_factor(self, pm: PriorMatch) -> gtsam.NonlinearFactor:

@@ -6,8 +6,11 @@ Shetty & Gao eqs. (2)-(14), with the relations of DESIGN 5:
   / (|S| ||X_i||) over ``half_window`` neighbours on each side;
 - each ring split into 4 azimuth sectors; in each, the lowest-curvature points are surfaces and
   the highest are edges; the neighbours of a chosen point are suppressed; points next to a range
-  discontinuity (occlusion boundaries, stray returns) are never chosen;
-- surface j: normal u_j from its 9 nearest neighbours; basis V = [u n m] (eqs. 3-6); covariance
+  discontinuity (occlusion boundaries, stray returns) and points on surfaces seen at grazing
+  incidence (beam nearly parallel to the surface: LOAM's second exclusion) are never chosen;
+- surface j: normal u_j from a patch around it (its curvature window and its nearest points in
+  the scan lines above and below; the paper's 9 nearest neighbours lie along one scan line on a
+  spinning LiDAR, see ``_surface_normals``); basis V = [u n m] (eqs. 3-6); covariance
   R_u = V diag(d a_u, d b_u, d b_u) V^T (eqs. 7-8) with a_u << b_u: small along the normal;
 - edge j: direction e_j from the nearest edge points in the rings above and below; V = [e n m]
   (eqs. 9-11); R_e = V diag(d a_e, d b_e, d b_e) V^T (eqs. 12-13) with a_e >> b_e: large along
@@ -38,7 +41,13 @@ class FeatureSettings(BaseModel):
     surface_max_curvature: float = 0.005
     edge_min_curvature: float = 0.05
     max_range_jump: float = 0.1  # relative range jump to a neighbour that marks a discontinuity
+    # angle between the beam and the surface normal along the sweep (from the point spacing)
+    # beyond which a point is not chosen (LOAM excludes beams nearly parallel to the surface)
+    max_incidence_deg: float | None = 75.0
     edge_link_m: float = 1.0
+    normal_per_line: int = 3  # nearest points taken from each neighbouring scan line for a normal
+    normal_link_rel: float = 0.25  # farthest of them, as a fraction of the point's range
+    normal_max_disagreement_deg: float = 10.0  # normals from the line above and below must agree
     min_range_m: float = 2.0
     max_range_m: float = 80.0
     a_u: float = 1e-3
@@ -74,36 +83,63 @@ class Features:
         return Features(self.points @ R.T + t, self.kind, self.axis @ R.T, self.range_m)
 
 
-def rings_of(points: np.ndarray, ring: np.ndarray | None = None) -> np.ndarray:
-    """(n,) ring (scan line) index per point: the ``ring`` field when there is one; else from
-    azimuth wrap-arounds in the point order (KITTI-style storage); else 0.5 deg elevation bins."""
+def rings_of(points: np.ndarray, ring: np.ndarray | None = None, back_tol_rad: float = 0.1) -> np.ndarray:
+    """(n,) ring (scan line) index per point.
+
+    - the ``ring`` field when there is one;
+    - else, for ring-by-ring storage (KITTI: each scan line sweeps the azimuth once, starting
+      and ending behind the sensor), a new ring each time the point order crosses the azimuth
+      +-pi line forwards. The sweep direction is that of the median step (KITTI's azimuth
+      increases). Jitter at the back (a line overshooting +-pi by a few points, or the next one
+      starting just before it) makes the order cross back and forth; a backward crossing between
+      points within ``back_tol_rad`` of the line cancels one forward crossing, so the count
+      stays one per scan line (at most a few points at the back land in the neighbouring line);
+      a forward gap in a line (no returns over part of the sweep) is not a crossing;
+    - else (16-256 lines not found: column-ordered or shuffled points) 0.5 deg elevation bins.
+    """
     if ring is not None:
-        return np.asarray(ring, np.int64)
+        r = np.asarray(ring, np.int64)
+        if r.shape != (len(points),):
+            raise ValueError(f"ring has shape {r.shape}, the points are {len(points)}")
+        return r
     az = np.arctan2(points[:, 1], points[:, 0])
-    wraps = np.nonzero(np.diff(az) > np.pi)[0]
-    if 16 <= wraps.size <= 256:
-        r = np.zeros(len(points), np.int64)
-        r[wraps + 1] = 1
-        return np.cumsum(r)
+    if az.size >= 2:
+        d = np.diff(az)
+        sense = 1.0 if np.median((d + np.pi) % (2 * np.pi) - np.pi) >= 0 else -1.0
+        a, d = sense * az, sense * d
+        fwd = d < -np.pi
+        back = (d > np.pi) & (a[:-1] < -np.pi + back_tol_rad) & (a[1:] > np.pi - back_tol_rad)
+        r = np.concatenate([[0], np.cumsum(fwd.astype(np.int64) - back.astype(np.int64))])
+        n_lines = int(r.max() - r.min()) + 1
+        if 16 <= n_lines <= 256:
+            return r - r.min()
     el = np.degrees(np.arctan2(points[:, 2], np.hypot(points[:, 0], points[:, 1])))
     return np.round(el / 0.5).astype(np.int64)
 
 
 def extract_features(points: np.ndarray, ring: np.ndarray | None = None,
                      s: FeatureSettings | None = None) -> Features:
-    """Surface and edge features of a scan (LiDAR frame, (n, 3) metres)."""
+    """Surface and edge features of a scan (LiDAR frame, (n, 3) metres).
+
+    Non-finite points are dropped (before the scan lines are found, so they do not break the
+    azimuth order); a scan with fewer than 50 usable points has no features (empty result).
+    """
     s = s or FeatureSettings()
     p = np.asarray(points, float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must be an (n, 3) array of x, y, z, got shape {p.shape}")
+    if ring is not None and np.shape(ring) != (len(p),):
+        raise ValueError(f"ring has shape {np.shape(ring)}, the points are {len(p)}")
     ok = np.isfinite(p).all(axis=1)
-    r_all = rings_of(np.where(ok[:, None], p, 0.0), ring)
-    p, r_all = p[ok], r_all[ok]
+    p = p[ok]
+    r_all = rings_of(p, None if ring is None else np.asarray(ring)[ok])
     rng = np.linalg.norm(p, axis=1)
     keep = (rng >= s.min_range_m) & (rng <= s.max_range_m)
     p, r_all, rng = p[keep], r_all[keep], rng[keep]
     if len(p) < 50:
         return _empty()
     w = s.half_window
-    sel_pts, sel_kind, sel_ring = [], [], []
+    sel_pts, sel_kind, sel_ring, sel_win = [], [], [], []
     edge_cand = {}
     for rr in np.unique(r_all):
         idx = np.nonzero(r_all == rr)[0]
@@ -126,6 +162,18 @@ def extract_features(points: np.ndarray, ring: np.ndarray | None = None,
         cj = np.concatenate([[0], np.cumsum(jump)])
         ii = np.arange(n)
         bad = (cj[np.minimum(ii + w, n - 1)] - cj[np.maximum(ii - w, 0)]) > 0
+        # beam nearly parallel to the surface (LOAM's second exclusion): consecutive points
+        # are spaced 1/cos(incidence) times the spacing d.daz seen at normal incidence; there
+        # the curvature of a flat surface is not small (the spacing grows along the window), so
+        # a featureless wall would give "edges" claiming information along the wall
+        if s.max_incidence_deg is not None:
+            gap = np.linalg.norm(np.diff(x, axis=0), axis=1)
+            normal_gap = np.minimum(d[1:], d[:-1]) * np.diff(az)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                steep = np.where(normal_gap > 0, gap / normal_gap, 1.0) > 1.0 / np.cos(np.radians(s.max_incidence_deg))
+            graze = np.zeros(n, bool)
+            graze[1:-1] = steep[:-1] & steep[1:]
+            bad |= graze
         valid = np.isfinite(curv) & ~bad
         edge_cand[int(rr)] = x[valid & (curv > s.edge_min_curvature)]
         sector = np.minimum(((az + np.pi) / (2 * np.pi) * 4).astype(int), 3)
@@ -150,6 +198,7 @@ def extract_features(points: np.ndarray, ring: np.ndarray | None = None,
                     sel_pts.append(x[q])
                     sel_kind.append(kind)
                     sel_ring.append(int(rr))
+                    sel_win.append(x[q - w:q + w + 1])
                     taken[max(0, q - w):q + w + 1] = True
                     got += 1
     if not sel_pts:
@@ -159,15 +208,9 @@ def extract_features(points: np.ndarray, ring: np.ndarray | None = None,
     fr = np.array(sel_ring)
     axis = np.zeros_like(fp)
     good = np.ones(len(fp), bool)
-    # surface normals from the 9 nearest neighbours in the whole scan
     su = np.nonzero(kind == SURFACE)[0]
     if su.size:
-        tree = cKDTree(p)
-        _, nb = tree.query(fp[su], k=9)
-        q = p[nb] - p[nb].mean(axis=1, keepdims=True)
-        cov = np.einsum("nki,nkj->nij", q, q)
-        _, vecs = np.linalg.eigh(cov)
-        axis[su] = vecs[:, :, 0]
+        axis[su], good[su] = _surface_normals(fp[su], fr[su], np.array(sel_win)[su], p, r_all, s)
     # edge directions from the nearest edge candidates in the rings above and below
     trees = {rr: cKDTree(c) for rr, c in edge_cand.items() if len(c)}
     for j in np.nonzero(kind == EDGE)[0]:
@@ -195,6 +238,66 @@ def extract_features(points: np.ndarray, ring: np.ndarray | None = None,
     return out.subset(good)
 
 
+def _pca(pts: np.ndarray) -> np.ndarray:
+    """(f, 3, 3) eigenvectors (columns, ascending eigenvalue) of the scatter of (f, k, 3) point
+    sets; NaN rows are left out."""
+    have = np.isfinite(pts[:, :, 0])
+    mean = np.nansum(pts, axis=1) / np.maximum(have.sum(axis=1), 1)[:, None]
+    q = np.where(have[:, :, None], pts - mean[:, None, :], 0.0)
+    return np.linalg.eigh(np.einsum("fki,fkj->fij", q, q))[1]
+
+
+def _surface_normals(fp: np.ndarray, fr: np.ndarray, win: np.ndarray, p: np.ndarray,
+                     r_all: np.ndarray, s: FeatureSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Normals (f, 3) of surface points and whether each is usable (f,).
+
+    Shetty takes the 9 nearest neighbours, but on a spinning LiDAR the azimuth step is much finer
+    than the line spacing, so those 9 lie along the point's own scan line and the plane across
+    it is fixed by the noise (16 deg median error on KITTI ground points). Here the patch is the
+    point's curvature window in its own line (known to be smooth) plus its ``normal_per_line``
+    nearest points in each neighbouring line, within ``normal_link_rel`` x range. Each
+    neighbouring line gives a normal (line tangent x direction to that line); when they disagree
+    by more than ``normal_max_disagreement_deg`` the patch straddles a crease and the point is
+    not used. A point with only one usable neighbouring line is not used either: its own line
+    lies in every plane through it, so nothing tells a tilted plane from a crease.
+    """
+    k = s.normal_per_line
+    f = len(fp)
+    tangent = _pca(win)[:, :, 2]
+    adj = np.full((2, f, k, 3), np.nan)
+    lines = {}
+    for rr in {int(r) + dr for r in np.unique(fr) for dr in (-1, 1)}:
+        pts = p[r_all == rr]
+        if len(pts) >= k:
+            lines[rr] = (pts, cKDTree(pts))
+    for side, dr in enumerate((-1, 1)):
+        for rr in np.unique(fr):
+            if int(rr) + dr not in lines:
+                continue
+            line, tree = lines[int(rr) + dr]
+            rows = np.nonzero(fr == rr)[0]
+            dist, ii = tree.query(fp[rows], k=k)
+            near = dist.reshape(len(rows), k).max(axis=1) <= s.normal_link_rel * np.linalg.norm(fp[rows], axis=1)
+            adj[side, rows[near]] = line[ii.reshape(len(rows), k)[near]]
+    n_side = np.full((2, f, 3), np.nan)
+    for side in range(2):
+        v = adj[side].mean(axis=1) - fp  # NaN rows (no line within reach) stay NaN
+        c = np.cross(tangent, v)
+        nc = np.linalg.norm(c, axis=1)
+        # the direction to the other line must leave the own line (not run along it)
+        ok = np.isfinite(nc) & (nc > 0.2 * np.linalg.norm(v, axis=1))
+        n_side[side, ok] = c[ok] / nc[ok, None]
+    has = np.isfinite(n_side[:, :, 0])
+    both = has[0] & has[1]
+    agree = np.ones(f, bool)
+    agree[both] = (np.abs(np.sum(n_side[0, both] * n_side[1, both], axis=1))
+                   >= np.cos(np.radians(s.normal_max_disagreement_deg)))
+    usable = both & agree
+    patch = np.concatenate([win, adj[0], adj[1]], axis=1)
+    normal = _pca(patch)[:, :, 0]
+    return normal, usable
+
+
 def _empty() -> Features:
     return Features(np.zeros((0, 3)), np.zeros(0, int), np.zeros((0, 3)), np.zeros(0))
 
@@ -216,6 +319,11 @@ def feature_information(f: Features, s: FeatureSettings | None = None) -> np.nda
     s = s or FeatureSettings()
     if len(f) == 0:
         return np.zeros((3, 3))
+    bad = ~(np.isfinite(f.axis).all(axis=1) & np.isfinite(f.range_m) & (f.range_m > 0)
+            & (np.linalg.norm(np.nan_to_num(f.axis), axis=1) > 1e-9))
+    if bad.any():
+        raise ValueError(f"{int(bad.sum())} of {len(f)} features have a non-finite or zero axis "
+                         "or a range that is not positive")
     V = _basis(f.axis)
     surf = f.kind == SURFACE
     lam = np.where(surf[:, None], [s.a_u, s.b_u, s.b_u], [s.a_e, s.b_e, s.b_e]) * f.range_m[:, None]

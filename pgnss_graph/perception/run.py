@@ -17,7 +17,8 @@ import numpy as np
 
 from ..citymodel.footprints import Footprint
 from ..datasets.ros_messages import unix_ns_to_gps
-from ..datasets.rosbag_source import iter_pointclouds, read_imu
+from ..datasets.lidar_files import iter_frames
+from ..datasets.rosbag_source import read_imu
 from ..frames import EnuFrame, azimuth_elevation
 from ..gnss.observables import CodeObservables
 from ..gnss.time import gps_seconds
@@ -110,7 +111,7 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
     t0 = time.perf_counter()
     e = 0
     starts = np.searchsorted(co.epoch, np.arange(co.n_epochs + 1))
-    for fr in iter_pointclouds(bag, lidar_topic):
+    for fr in iter_frames(bag, lidar_topic):
         if e >= co.n_epochs:
             break
         ts = unix_ns_to_gps(fr.stamp_ns)
