@@ -1,5 +1,5 @@
-# `pgnss calibrate` (no CONFIG) runs this: the LiDAR front end on the calibration canyon, whose
-# truth gives the match errors the covariance constants are fitted to.
+# `pgnss calibrate` (no CONFIG) pools this and run_calibration_canyon_b.yaml: the LiDAR front end on
+# the calibration canyon, whose truth gives the match errors the covariance is fitted to.
 name: calibration_canyon
 dataset:
   kind: simulated

@@ -44,14 +44,16 @@ class CalibrationResult:
         return head + yaml.safe_dump(body, sort_keys=False)
 
 
-def calibrate(cfg: RunConfig, out_dir: str | Path, progress: Progress | None = None,
-              method: Method = Method.FUSION_BATCH) -> CalibrationResult:
-    """Run the fusion of ``cfg`` and fit the match covariance to its accepted matches.
+def collect_matches(cfg: RunConfig, out_dir: str | Path, progress: Progress | None = None,
+                    method: Method = Method.FUSION_BATCH) -> dict[str, np.ndarray]:
+    """Run the fusion of ``cfg`` and return its accepted matches with truth: ``err_enu_m``
+    (m, 3) matched minus true body position, ``info_map`` (m, 3, 3) raw feature information,
+    ``t_s`` (m,) GPS seconds; also saved as ``calibration_matches.npz`` in the run folder.
 
     Raises
     ------
     PgnssError
-        the data set has no ground truth, the fusion failed, or too few matches were accepted.
+        the data set has no ground truth, or the fusion failed.
     """
     from scipy.spatial.transform import Rotation
 
@@ -61,29 +63,50 @@ def calibrate(cfg: RunConfig, out_dir: str | Path, progress: Progress | None = N
     cfg = cfg.model_copy(update={"methods": methods})
     pipe = RunPipeline(cfg, out_dir, progress)
     res = pipe.run()
-    data_truth = pipe.data.truth if getattr(pipe, "data", None) is not None else None
-    if data_truth is None:
+    data = getattr(pipe, "data", None)
+    if data is None or data.truth is None:
         raise PgnssError(f"{cfg.run_name}: calibration needs ground truth (dataset.truth)")
-    if method.value not in res.metrics["methods"] or not pipe.fusion:
+    if method.value not in pipe.results or not pipe.fusion:
         raise PgnssError(f"{cfg.run_name}: {method.value} failed: {res.errors.get(method.value, 'no result')}")
     r = pipe.results[method.value]
-    frame = pipe.frame
     R = Rotation.from_quat(r.quat_xyzw).as_matrix()
-    truth = truth_body_enu(data_truth, r.t_s, frame, R, pipe.data.lever_arm_m)
+    truth = truth_body_enu(data.truth, r.t_s, pipe.frame, R, data.lever_arm_m)
     me = match_errors(pipe.fusion["priors"][method.value], r.t_s, truth)
     u = me.usable
-    if u.sum() < 20:
-        raise PgnssError(f"{cfg.run_name}: only {int(u.sum())} accepted matches with truth; need >= 20")
-    # the fitted data, for plots and other models (errors ENU m, raw information, epoch times)
-    np.savez(Path(out_dir) / "calibration_matches.npz", err_enu_m=me.err_enu_m[u], info_map=me.info_map[u],
-             t_s=me.t_s[u], k=me.k[u])
-    before = cfg.fusion.covariance
-    after = fit(me.err_enu_m[u], me.info_map[u], before)
-    cb = consistency(me.err_enu_m[u], me.info_map[u], before)
-    ca = consistency(me.err_enu_m[u], me.info_map[u], after)
+    out = {"err_enu_m": me.err_enu_m[u], "info_map": me.info_map[u], "t_s": me.t_s[u], "k": me.k[u]}
+    np.savez(Path(out_dir) / "calibration_matches.npz", **out)
+    return out
+
+
+def calibrate(cfgs: list[RunConfig], out_dir: str | Path, progress: Progress | None = None,
+              method: Method = Method.FUSION_BATCH) -> CalibrationResult:
+    """Fit the match covariance to the accepted matches of one or more data sets (pooled).
+
+    Every data set runs in its own sub-folder of ``out_dir``. Pooling several cities matters:
+    the horizontal floor is the map's error, which differs from one map to the next.
+
+    Raises
+    ------
+    PgnssError
+        a data set without truth or whose fusion failed, or fewer than 20 matches in all.
+    """
+    errs, infos = [], []
+    for cfg in cfgs:
+        m = collect_matches(cfg, Path(out_dir) / cfg.run_name, progress, method)
+        errs.append(m["err_enu_m"])
+        infos.append(m["info_map"])
+    e = np.concatenate(errs) if errs else np.zeros((0, 3))
+    info = np.concatenate(infos) if infos else np.zeros((0, 3, 3))
+    if len(e) < 20:
+        raise PgnssError(f"only {len(e)} accepted matches with truth in {', '.join(c.run_name for c in cfgs)}; "
+                         "need >= 20")
+    before = cfgs[0].fusion.covariance
+    after = fit(e, info, before)
+    cb = consistency(e, info, before)
+    ca = consistency(e, info, after)
     cb.pop("nees")
     ca.pop("nees")
-    return CalibrationResult(before, after, int(u.sum()), cb, ca, Path(out_dir))
+    return CalibrationResult(before, after, int(len(e)), cb, ca, Path(out_dir))
 
 
-__all__ = ["calibrate", "CalibrationResult"]
+__all__ = ["calibrate", "collect_matches", "CalibrationResult"]

@@ -176,11 +176,12 @@ def run(
 
 @app.command()
 def calibrate(
-    config: Optional[Path] = typer.Argument(None, help="Run configuration with LiDAR, city model and "
-                                            "ground truth (default: configs/run_calibration_canyon.yaml)."),
+    configs: Optional[list[Path]] = typer.Argument(None, help="Run configurations with LiDAR, city model "
+                                                   "and ground truth, pooled (default: the two "
+                                                   "calibration canyons, configs/run_calibration_canyon*.yaml)."),
     out: Path = typer.Option(Path("match_covariance.yaml"), "--out", help="YAML fragment to write."),
-    run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Run folder of the fusion run "
-                                           "(default: runs/calibrate-<name>-<time>)."),
+    run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Folder of the fusion runs "
+                                           "(default: runs/calibrate-<time>)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
 ) -> None:
     """Fit the city-model match covariance so that its NEES is consistent against the truth."""
@@ -188,17 +189,17 @@ def calibrate(
     from .config import CONFIG_DIR, load_run_config
     from .io.solution_files import atomic_write
 
-    src = config or CONFIG_DIR / "run_calibration_canyon.yaml"
-    cfg = load_run_config(src)
-    run_dir = run_dir or Path("runs") / f"calibrate-{cfg.run_name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    res = _with_progress(lambda cb: run_calibration(cfg, run_dir, cb), quiet, {})
+    srcs = configs or [CONFIG_DIR / "run_calibration_canyon.yaml", CONFIG_DIR / "run_calibration_canyon_b.yaml"]
+    cfgs = [load_run_config(p) for p in srcs]
+    run_dir = run_dir or Path("runs") / f"calibrate-{time.strftime('%Y%m%d-%H%M%S')}"
+    res = _with_progress(lambda cb: run_calibration(cfgs, run_dir, cb), quiet, {})
     cb, ca = res.consistency_before, res.consistency_after
     typer.echo(f"{res.n_matches} accepted matches; 95 % band of the mean NEES {ca['band']}")
     typer.echo(f"before: {res.before.model_dump()}  NEES {cb['nees_mean']}")
     typer.echo(f"after:  {res.after.model_dump()}  NEES {ca['nees_mean']}")
     with atomic_write(out) as f:
-        f.write(res.as_yaml(str(src)))
-    typer.echo(f"wrote {out} (fusion run in {run_dir})")
+        f.write(res.as_yaml(" ".join(str(p) for p in srcs)))
+    typer.echo(f"wrote {out} (fusion runs in {run_dir})")
 
 
 def _with_progress(work, quiet: bool, stages: dict[str, str]):

@@ -209,6 +209,7 @@ class RunPipeline:
         data = load_dataset(cfg, self.progress)
         rc = code_observables(data.rover, data.nav, data.systems)
         self._rc = rc
+        self.observables = rc  # the rover's code observables (records that every per-signal array indexes)
         check_nav_coverage(data.rover, data.nav, rc)
         bc = code_observables(data.base, data.nav, data.systems) if data.base is not None else None
         spp_cfg = dict(elev_mask_deg=cfg.snapshot.elev_mask_deg, cn0_mask_dbhz=cfg.snapshot.cn0_mask_dbhz,

@@ -27,17 +27,18 @@ from ..evaluation.consistency import nees, nees_band
 
 class MatchCovarianceModel(BaseModel):
     """R = scale R_L + diag(floor_h^2, floor_h^2, floor_v^2); defaults from ``pgnss calibrate``
-    on ``configs/calibration_canyon.yaml`` (a city drawn with another seed than the built-in one)."""
+    on ``configs/run_calibration_canyon*.yaml`` (cities drawn with other seeds than the built-in
+    and the kept-aside ones)."""
 
     model_config = ConfigDict(extra="forbid")
-    # `pgnss calibrate` on configs/run_calibration_canyon.yaml (208 accepted matches): the
-    # feature term's scale fits to ~0 there, because the errors are the map's (0.79 m rms per
-    # horizontal axis, the same along the weakest and the strongest feature direction: 0.78 vs
-    # 0.80 m); it stays in the model for better maps, and degenerate geometry (zero information
-    # along a corridor) still gives an unbounded covariance and a rejected prior.
-    scale: float = Field(1.75e-5, gt=0)
-    floor_h_m: float = Field(0.790, ge=0)
-    floor_v_m: float = Field(0.0114, ge=0)
+    # `pgnss calibrate` (the two calibration canyons pooled, 436 accepted matches; NEES 3.35
+    # -> 3.00): horizontally the map's own error dominates (0.86 m per axis, which no number of
+    # features averages away; rms 0.80 m in one city, 0.93 m in the other); vertically the ground
+    # features alone explain the errors (fitted vertical floor 5e-9 m), their information
+    # inflated 5.6x for the correlation of neighbouring features that eq. (14) ignores.
+    scale: float = Field(5.60, gt=0)
+    floor_h_m: float = Field(0.862, ge=0)
+    floor_v_m: float = Field(0.0, ge=0)
 
     def covariance(self, info_map: np.ndarray) -> np.ndarray:
         """(3, 3) stated covariance from the summed feature information (3, 3), map frame;

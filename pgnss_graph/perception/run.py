@@ -103,7 +103,13 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
     env = None
     if cn0_deficit_db is not None:
         ant0 = frame.to_ecef(t_enu_body_m + np.einsum("nij,j->ni", R_enu_body, lever_arm_m))
-        k = np.clip(np.searchsorted(pose_t_s, tags[co.epoch]), 0, len(pose_t_s) - 1)
+        # nearest pose: a tag a few ms after its pose time must not take the next epoch's pose
+        tg = tags[co.epoch]
+        if len(pose_t_s) > 1:
+            j = np.clip(np.searchsorted(pose_t_s, tg), 1, len(pose_t_s) - 1)
+            k = np.where(np.abs(pose_t_s[j - 1] - tg) <= np.abs(pose_t_s[j] - tg), j - 1, j)
+        else:
+            k = np.zeros(tg.size, int)
         _, el_all = azimuth_elevation(ant0[k], np.where(np.isfinite(co.sat_pos_ecef_m), co.sat_pos_ecef_m, 1e7))
         ok = co.usable & np.isfinite(co.cn0_dbhz)
         env = Cn0Envelope.fit(el_all[ok], co.cn0_dbhz[ok])

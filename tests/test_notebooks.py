@@ -1,0 +1,130 @@
+"""The research notebooks run top to bottom on the short scenario (CI executes them).
+
+Each notebook is executed with nbclient in a kernel that is this interpreter (the venv's
+``python -m ipykernel_launcher``, from a kernelspec written for the test, so no kernelspec has to
+be installed by hand and none elsewhere on the machine can take its place); the executed copy is
+written to ``tmp_path``. The run folders go to ``tmp_path`` too (``$PGNSS_NOTEBOOK_OUT``); the
+simulated data set and the odometry come from the usual cache (``~/.cache/pgnss_graph`` or
+``$PGNSS_CACHE_DIR``). Each notebook takes about 30 s with a warm cache, hence ``slow``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import nbformat
+import pytest
+from ipykernel.kernelspec import write_kernel_spec
+from jupyter_client.kernelspec import KernelSpecManager
+from nbclient import NotebookClient
+
+NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+
+
+@pytest.fixture
+def run_notebook(tmp_path, monkeypatch):
+    """Execute a notebook of ``notebooks/``; returns (executed notebook, seconds)."""
+    # ipykernel's own kernelspec, with this interpreter as the kernel's
+    write_kernel_spec(tmp_path / "jupyter" / "kernels" / "python3")
+    monkeypatch.setenv("JUPYTER_PATH", str(tmp_path / "jupyter"))
+    monkeypatch.setenv("PGNSS_NOTEBOOK_OUT", str(tmp_path / "runs"))
+    assert KernelSpecManager().get_kernel_spec("python3").argv[0] == sys.executable
+
+    def run(name: str):
+        nb = nbformat.read(NB_DIR / name, as_version=4)
+        client = NotebookClient(nb, timeout=900, kernel_name="python3",
+                                resources={"metadata": {"path": str(NB_DIR)}})
+        t0 = time.perf_counter()
+        try:
+            client.execute()
+        finally:
+            nbformat.write(nb, tmp_path / name)  # the executed copy, also when a cell failed
+        return nb, time.perf_counter() - t0
+
+    return run
+
+
+def _outputs(nb):
+    return [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+
+
+def _check_ran(nb) -> None:
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(c.get("execution_count") for c in code), "a code cell did not run"
+    errors = [o for o in _outputs(nb) if o.output_type == "error"]
+    assert not errors, errors[0].get("ename", "") + ": " + errors[0].get("evalue", "")
+
+
+def _n_png(nb) -> int:
+    return sum("image/png" in o.get("data", {}) for o in _outputs(nb))
+
+
+def _markdown(nb) -> str:
+    return "\n".join(o["data"]["text/markdown"] for o in _outputs(nb) if "text/markdown" in o.get("data", {}))
+
+
+def _stream(nb) -> str:
+    return "".join(o.get("text", "") for o in _outputs(nb) if o.output_type == "stream")
+
+
+def _row(markdown: str, first_cell: str, after: str = "") -> list[str]:
+    """The cells of the first table row whose first cell is ``first_cell`` (after the text
+    ``after``)."""
+    for line in markdown[markdown.index(after):].splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells and cells[0] == first_cell:
+            return cells
+    raise AssertionError(f"no table row {first_cell!r}")
+
+
+def _number(cell: str) -> float:
+    return float(cell.rstrip("%")) / (100.0 if cell.endswith("%") else 1.0)
+
+
+@pytest.mark.slow
+def test_quick_start_notebook(run_notebook, tmp_path):
+    nb, seconds = run_notebook("01_quick_start.ipynb")
+    _check_ran(nb)
+    # error over time, CDF, trajectories, city-model priors, NEES
+    assert _n_png(nb) >= 5
+    md = _markdown(nb)
+    table = "| method | H mean (m) |"
+    fusion = [_number(c) for c in _row(md, "fusion_batch", table)[1:]]
+    wls = [_number(c) for c in _row(md, "wls", table)[1:]]
+    assert len(fusion) == 8 and all(math.isfinite(v) for v in fusion + wls)
+    assert fusion[0] < wls[0]  # mean horizontal error: the fusion beats the snapshot WLS
+    assert fusion[6] == 1.0  # availability
+    drift = _row(md, "odometry drift (% of distance, 3D / horizontal)")[1].split(" / ")
+    assert all(math.isfinite(float(x)) for x in drift)
+    lidar = _row(md, "LiDAR (perception)")
+    assert 0.0 < float(lidar[1]) <= 1.0 and 0.0 < float(lidar[2]) <= 1.0
+    # the run folder went to the temporary directory, complete
+    m = json.loads((tmp_path / "runs" / "short_test" / "metrics.json").read_text())
+    assert m["complete"] and m["dataset"] == "short_test"
+    assert not list(NB_DIR.glob("**/metrics.json"))
+    print(f"01_quick_start: {seconds:.1f} s")
+
+
+@pytest.mark.slow
+def test_nlos_analysis_notebook(run_notebook, tmp_path):
+    nb, seconds = run_notebook("02_nlos_analysis.ipynb")
+    _check_ran(nb)
+    # three skyplots, the correction errors, the precision-recall plane
+    assert _n_png(nb) >= 5
+    assert len(list((tmp_path / "runs" / "short_test" / "notebook_plots").glob("skyplot_epoch*.png"))) == 3
+    text = _stream(nb)
+    assert "reproduce the run's: True" in text and "identical to the recomputed decisions: True" in text
+    md = _markdown(nb)
+    corr = _row(md, "all")  # correction errors over every corrected signal
+    assert int(corr[1]) > 0 and math.isfinite(float(corr[4]))
+    sweep = _row(md, "0")  # margin 0: precision / recall per deficit threshold
+    pr = [tuple(float(x) for x in c.split(" / ")) for c in sweep[1:]]
+    assert all(0.0 < p <= 1.0 and 0.0 < r <= 1.0 for p, r in pr)
+    city = _row(md, "city_model")
+    assert 0.0 < float(city[1]) <= 1.0 and 0.0 < float(city[2]) <= 1.0
+    assert _row(md, "either (OR)")
+    print(f"02_nlos_analysis: {seconds:.1f} s")
