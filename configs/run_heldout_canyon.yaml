@@ -4,6 +4,6 @@ name: heldout_canyon
 dataset:
   kind: simulated
   scenario: heldout_canyon.yaml
-methods: [ls, wls, wls_nc, dgnss, fgo_batch, fgo_fixed_lag, fusion_batch, fusion_fixed_lag]
+methods: [ls, wls, wls_nc, dgnss, fgo_batch, fgo_fixed_lag, fusion_batch, fusion_fixed_lag, ukf]
 graph:
   lag_s: 20.0

@@ -3,6 +3,6 @@ name: urban_canyon
 dataset:
   kind: simulated
   scenario: urban_canyon.yaml
-methods: [ls, wls, wls_nc, dgnss, fgo_batch, fgo_fixed_lag, fusion_batch, fusion_fixed_lag]
+methods: [ls, wls, wls_nc, dgnss, fgo_batch, fgo_fixed_lag, fusion_batch, fusion_fixed_lag, ukf]
 graph:
   lag_s: 20.0

@@ -17,6 +17,7 @@ from .errors import ConfigError
 from .citymodel.calibration import MatchCovarianceModel
 from .citymodel.scan_matching import MatchSettings
 from .estimators.settings import GraphSettings, PseudorangeMode, RobustSettings
+from .estimators.ukf import UkfSettings
 from .factors.robust import Kernel
 from .lidar.features import FeatureSettings
 from .lidar.odometry import OdometrySettings
@@ -37,6 +38,7 @@ class Method(str, Enum):
     FGO_FIXED_LAG = "fgo_fixed_lag"
     FUSION_BATCH = "fusion_batch"
     FUSION_FIXED_LAG = "fusion_fixed_lag"
+    UKF = "ukf"
 
 
 class _Model(BaseModel):
@@ -77,6 +79,7 @@ class Dataset(_Model):
     lidar: Optional[Path] = Field(None, description="ROS1/ROS2 bag, KITTI .bin folder or PCD files")
     lidar_rate_hz: float = Field(10.0, gt=0, description="frame rate of files without time stamps")
     T_body_lidar: Optional[Extrinsic] = None
+    T_body_imu: Optional[Extrinsic] = Field(None, description="IMU pose in the body (default: aligned)")
     city_model: Optional[Path] = Field(None, description="GeoJSON footprints or an OSM extract (.osm.pbf)")
     city_default_height_m: float = Field(10.0, gt=0, description="OSM buildings without a height")
     enu_origin: Optional[tuple[float, float, float]] = Field(
@@ -161,6 +164,7 @@ class RunConfig(_Model):
     graph: GraphSettings = GraphSettings()
     perception: PerceptionSettings = PerceptionSettings()
     fusion: FusionSettings = FusionSettings()
+    ukf: UkfSettings = UkfSettings()
     plots: bool = True
 
     @property

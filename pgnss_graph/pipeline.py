@@ -67,6 +67,7 @@ class DatasetBundle:
     t_body_lidar_m: np.ndarray | None = None
     footprints: list = field(default_factory=list)
     satellites_csv: Path | None = None
+    R_body_imu: np.ndarray | None = None
 
 
 @dataclass
@@ -136,7 +137,8 @@ def load_dataset(cfg: RunConfig, progress: Progress) -> DatasetBundle:
             footprints_xy=fps, sim_dir=d, bag=d / "sensors",
             R_body_lidar=np.array(frames["T_body_lidar"]["rotation_matrix"]),
             t_body_lidar_m=np.array(frames["T_body_lidar"]["translation_m"]), footprints=city,
-            satellites_csv=d / "satellites.csv")
+            satellites_csv=d / "satellites.csv",
+            R_body_imu=_rotation_of(frames.get("T_body_imu")))
     rover = read_obs(ds.rover_obs)
     nav = read_navs(ds.nav)
     base = read_obs(ds.base_obs) if ds.base_obs else None
@@ -172,7 +174,20 @@ def load_dataset(cfg: RunConfig, progress: Progress) -> DatasetBundle:
             ext = Extrinsic()
         bundle.R_body_lidar = ext.rotation_matrix()
         bundle.t_body_lidar_m = np.array(ext.translation_m, float)
+    if ds.T_body_imu is not None:
+        bundle.R_body_imu = ds.T_body_imu.rotation_matrix()
     return bundle
+
+
+def _rotation_of(ext: dict | None) -> np.ndarray | None:
+    """Rotation of a frames.yaml extrinsic (``rotation_matrix``, else roll/pitch/yaw in degrees)."""
+    if not ext:
+        return None
+    if "rotation_matrix" in ext:
+        return np.array(ext["rotation_matrix"], float)
+    from .config import Extrinsic
+
+    return Extrinsic(**{k: ext[k] for k in ("translation_m", "rotation_rpy_deg") if k in ext}).rotation_matrix()
 
 
 def read_city_model(path: Path, frame: EnuFrame, default_height_m: float) -> list:
@@ -266,7 +281,7 @@ class RunPipeline:
                         errors[m.value] = str(exc)
                         log.error("%s: %s", m.value, exc)
         self.fusion = None
-        fusion_methods = [m for m in (Method.FUSION_BATCH, Method.FUSION_FIXED_LAG) if m in cfg.methods]
+        fusion_methods = [m for m in (Method.FUSION_BATCH, Method.FUSION_FIXED_LAG, Method.UKF) if m in cfg.methods]
         if fusion_methods:
             why = self._fusion_unavailable(data, wls_sol)
             if why:
@@ -318,10 +333,15 @@ class RunPipeline:
         self.fusion = {"frontend": fe, "priors": {}, "mode": mode.value, "odometry": fp}
         forward = None
         # the online pass first: the batch starts its matching from it
-        for m in sorted(methods, key=lambda m: m != Method.FUSION_FIXED_LAG):
+        order = {Method.FUSION_FIXED_LAG: 0, Method.FUSION_BATCH: 1, Method.UKF: 2}
+        for m in sorted(methods, key=lambda m: order[m]):
             gate = NlosGate(base_epochs, ex, var, fe, frame, f.city_model_nlos.value)
             self.progress(m.value, 0.0)
             try:
+                if m == Method.UKF:
+                    est = self._ukf(gate, fe, data, frame, systems)
+                    results[m.value] = _graph_result(m.value, est, mode, base_epochs)
+                    continue
                 if m == Method.FUSION_BATCH:
                     est, priors = solve_fusion_batch(gate, fe, g, frame, data.lever_arm_m, systems,
                                                      f.batch_passes, progress=lambda x: self.progress(m.value, x),
@@ -341,6 +361,26 @@ class RunPipeline:
             filt = results[m.value].filter_result
             if filt is not None:
                 results[filt.name] = filt
+
+    def _ukf(self, gate, fe, data: DatasetBundle, frame: EnuFrame, systems):
+        """The reference UKF on the stream ``fusion_*`` sees, predicted with the IMU of the bag
+        (constant velocity when the LiDAR source has no IMU)."""
+        from .datasets.rosbag_source import read_imu
+        from .estimators.ukf import run_ukf
+
+        imu = None
+        topic = self.cfg.perception.imu_topic
+        if topic and data.bag is not None and not _is_file_folder(Path(data.bag)):
+            try:
+                imu = read_imu(data.bag, topic)
+            except (PgnssError, ValueError, KeyError) as exc:
+                log.warning("ukf: no IMU (%s); constant-velocity prediction", exc)
+        fe.matches = {}  # the UKF's own matches (the dict is shared by the methods)
+        R_bi = data.R_body_imu if data.R_body_imu is not None else np.eye(3)
+        est = run_ukf(gate, fe, imu, self.cfg.ukf, frame, data.lever_arm_m, systems, R_body_imu=R_bi,
+                      progress=lambda x: self.progress("ukf", x))
+        self.fusion["priors"]["ukf"] = dict(fe.matches)
+        return est
 
     def _odometry(self, data: DatasetBundle, t_ep: np.ndarray):
         """KISS-ICP over the dataset's LiDAR, cached next to the simulated data (or in the cache
@@ -632,6 +672,11 @@ class RunPipeline:
         pdir.mkdir(exist_ok=True)
         paths = [error_over_time(matched, pdir / "error_over_time.png", f"{data.name}: horizontal error"),
                  error_cdf(matched, pdir / "error_cdf.png", f"{data.name}: error CDF")]
+        duel = {n: matched[n] for n in ("ukf", "fusion_fixed_lag", "fusion_batch") if n in matched}
+        if "ukf" in duel and len(duel) > 1:
+            # the filter the graph must beat, on the same measurements
+            paths += [error_over_time(duel, pdir / "ukf_vs_graph_error.png", f"{data.name}: UKF vs factor graph"),
+                      error_cdf(duel, pdir / "ukf_vs_graph_cdf.png", f"{data.name}: UKF vs factor graph")]
         if frame is not None:
             tracks = {n: frame.to_enu(r.ecef_m[r.available]) for n, r in results.items()}
             truth_enu = frame.to_enu(data.truth.pos_ecef_m[data.truth.available]) if data.truth is not None else None
@@ -696,6 +741,11 @@ def _write_tum(path: Path, r: MethodResult, frame: EnuFrame) -> None:
             qq = q[i] if np.isfinite(q[i]).all() else (0.0, 0.0, 0.0, 1.0)
             f.write(f"{r.t_s[i]:.4f} {enu[i, 0]:.4f} {enu[i, 1]:.4f} {enu[i, 2]:.4f} "
                     f"{qq[0]:.8f} {qq[1]:.8f} {qq[2]:.8f} {qq[3]:.8f}\n")
+
+
+def _is_file_folder(p: Path) -> bool:
+    """A folder of KITTI .bin or PCD scans (no IMU in it), not a bag."""
+    return p.is_dir() and (any(p.glob("*.bin")) or any(p.glob("*.pcd")))
 
 
 def _source_digest() -> str:

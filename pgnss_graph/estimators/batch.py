@@ -13,7 +13,7 @@ from ..errors import SolverError
 from ..factors import keys as K
 from ..frames import EnuFrame
 from ..gnss.epochs import GnssEpoch
-from .gnss_graph import GnssGraphBuilder, clock_jumps, initial_guesses
+from .gnss_graph import GnssGraphBuilder, StateGuess, clock_jumps, initial_guesses
 from .result import TrajectoryEstimate
 from .settings import GraphSettings
 
@@ -21,13 +21,20 @@ log = logging.getLogger("pgnss_graph.batch")
 
 
 def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
-                      extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None
+                      extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None,
+                      initial: TrajectoryEstimate | None = None
                       ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
     """The whole problem: all states, measurement, motion and prior factors, initial values.
 
     ``extra(k)`` may return more factors for epoch k (LiDAR odometry, city-model priors, ...).
+    ``initial``: a trajectory (one row per epoch) whose poses and velocities replace the
+    snapshot-based initial values where it has them (a previous pass, the forward filter):
+    from snapshot fixes hundreds of metres off, LM can settle in a wrong minimum (a flipped
+    heading) that the LiDAR factors then hold.
     """
     guesses = initial_guesses(epochs, builder)
+    if initial is not None and len(initial.t_s) == len(epochs):
+        guesses = [_guess_from(g, initial, k) for k, g in enumerate(guesses)]
     jumps = clock_jumps(epochs, builder.systems, builder.s.clock_jump_threshold_s)
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
@@ -54,9 +61,19 @@ def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
     return graph, values
 
 
+def _guess_from(g: StateGuess, est: TrajectoryEstimate, k: int) -> StateGuess:
+    if not est.available[k] or not np.isfinite(est.quat_xyzw[k]).all():
+        return g
+    q = est.quat_xyzw[k]
+    pose = gtsam.Pose3(gtsam.Rot3.Quaternion(q[3], q[0], q[1], q[2]), gtsam.Point3(*est.pos_enu_m[k]))
+    vel = est.vel_enu_m_s[k] if np.isfinite(est.vel_enu_m_s[k]).all() else g.vel_enu
+    return StateGuess(pose, np.array(vel, float), g.clocks_s, g.drift_s_s)
+
+
 def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFrame,
                 lever_arm_m: np.ndarray, systems: list[str], method: str = "fgo_batch",
-                extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None) -> TrajectoryEstimate:
+                extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None,
+                initial: TrajectoryEstimate | None = None) -> TrajectoryEstimate:
     """Solve the whole sequence at once.
 
     Raises
@@ -68,7 +85,7 @@ def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFram
         raise SolverError("no GNSS epochs to solve")
     t0 = time.perf_counter()
     builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems)
-    graph, values = build_batch_graph(epochs, builder, extra)
+    graph, values = build_batch_graph(epochs, builder, extra, initial)
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(settings.batch_max_iterations)
     params.setRelativeErrorTol(1e-5)

@@ -120,7 +120,8 @@ class UkfSettings(BaseModel):
     cv_accel_psd_m2_s3: float = Field(1.0, gt=0)
     cv_rot_psd_rad2_s: float = Field(0.05, gt=0)
     # initial standard deviations
-    init_pos_sigma_m: float = Field(5.0, gt=0)
+    init_pos_sigma_m: float = Field(20.0, gt=0, description="averaged SPP at the start: urban "
+                                    "snapshot fixes are tens of metres off (the paper starts in open sky)")
     init_vel_sigma_m_s: float = Field(0.3, gt=0)
     init_roll_pitch_sigma_rad: float = Field(0.03, gt=0)
     init_yaw_sigma_rad: float = Field(0.1, gt=0, description="yaw from the IMU orientation")
@@ -1289,6 +1290,8 @@ def run_ukf(gate, fe, imu, settings: UkfSettings, frame: EnuFrame, lever_arm_m: 
             counts["resets"] += 1  # diverged: start again from the next epochs' GNSS
             ukf, buf, last_k = None, [], -1
             latency[k] = time.perf_counter() - t_start
+            if progress is not None:
+                progress((k + 1) / n)
             continue
         ant_enu, ant_cov = ukf.antenna_enu(lever)
         poses[k] = ukf.pose
@@ -1312,4 +1315,5 @@ def run_ukf(gate, fe, imu, settings: UkfSettings, frame: EnuFrame, lever_arm_m: 
 
 __all__ = ["UkfSettings", "Ukf", "SigmaPointFilter", "StateLayout", "State", "StateBatch", "Block",
            "UpdateInfo", "DifferencedModel", "differenced_model", "rotation_mean", "so3_exp", "so3_log",
-           "vector_layout", "pose_of", "clone_pose_of", "run_ukf", "roll_pitch_from_gravity", "earth_rate_enu", "GRAVITY_ENU_M_S2"]
+           "vector_layout", "pose_of", "clone_pose_of", "run_ukf", "roll_pitch_from_gravity", "earth_rate_enu",
+           "GRAVITY_ENU_M_S2"]

@@ -91,6 +91,13 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
                   "| method | availability | epochs |", "|---|---|---|"]
         for name, m in methods.items():
             lines.append(f"| {name} | {_fmt('availability', m.get('availability'))} | {m.get('n_epochs')} |")
+    u = methods.get("ukf", {}).get("h_mean_m")
+    duel = [(n, methods[n]["h_mean_m"]) for n in ("fusion_batch", "fusion_fixed_lag")
+            if methods.get(n, {}).get("h_mean_m") is not None]
+    if u is not None and duel:
+        lines += ["", "Factor graph against the reference UKF on the same measurements: " + "; ".join(
+            f"`{n}` {v:.2f} m vs `ukf` {u:.2f} m ({'better' if v < u else 'WORSE'} by {abs(u - v):.2f} m, "
+            f"{100 * abs(u - v) / u:.0f} %)" for n, v in duel) + "."]
     nl = metrics.get("nlos")
     if nl:
         lines += ["", "## Perceived-environment NLOS", ""]

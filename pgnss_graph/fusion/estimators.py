@@ -124,7 +124,7 @@ def solve_fusion_batch(gate: NlosGate, fe: LidarFrontEnd, settings: GraphSetting
             progress((p + 1) / (passes + 1))
         last = p == passes - 1
         est = solve_batch(gate.epochs_at(est.antenna_ecef_m), settings if last else quick, frame,
-                          lever_arm_m, systems, method, extra=_extra_factory(fe, priors))
+                          lever_arm_m, systems, method, extra=_extra_factory(fe, priors), initial=est)
     est.runtime_s = time.perf_counter() - t0
     est.info["passes"] = passes
     est.info["n_priors"] = int(sum(pm.ok for pm in priors.values()))

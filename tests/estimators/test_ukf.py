@@ -479,3 +479,18 @@ def test_run_without_imu_orientation_takes_heading_from_motion_and_without_imu_r
     assert np.abs(err[first + 3:]).max() < 1.5
     assert np.isfinite(est.clocks_s["G"][first:]).all()
     assert est.clocks_s["G"][first:] == pytest.approx(1e-4, abs=1e-8)
+
+
+def test_imu_gap_is_bridged_by_constant_velocity():
+    """The IMU stops after 7 s: later epochs are predicted without it (holding the last sample
+    for seconds would integrate a stale acceleration) and odometry + GNSS keep the estimate."""
+    s = UkfSettings()
+    run = _simulate(4, duration_s=12.0, settings=s)
+    keep = np.arange(len(run.imu.stamp_ns)) < 7 * IMU_HZ
+    imu = ImuSeries(run.imu.stamp_ns[keep], run.imu.quat_xyzw[keep], run.imu.gyro_rad_s[keep],
+                    run.imu.acc_m_s2[keep])
+    est = run_ukf(_FakeGate(run), _FakeFrontEnd(run), imu, s, FRAME, LEVER_ARM_M, SYSTEMS)
+    assert est.available[2:].all() and est.info["rejected"] == 0
+    err, cov = _errors(run, est)
+    assert np.abs(err[3:]).max() < 1.0
+    assert nees(err[8:], cov[8:]).mean() < 3 * 3.0
