@@ -656,3 +656,494 @@ __all__ = [
     "miss_reasons", "combined_scores", "busiest_epochs", "skyplots", "NLOS_EPOCH_COLUMNS",
     "plot_correction_errors", "plot_threshold_sweep",
 ]
+
+
+# --------------------------------------------------------------------------------------------
+# estimator comparisons: latency, graph variants on one loaded data set (lag sweep, kernels)
+
+from typing import TYPE_CHECKING  # noqa: E402
+
+if TYPE_CHECKING:  # annotations only (the estimators import GTSAM: loaded when first used)
+    from .estimators.settings import GraphSettings
+    from .evaluation.metrics import MatchedErrors
+    from .frames import EnuFrame
+
+
+def method_errors(result, truth) -> "MatchedErrors":
+    """A method's errors against the truth, matched as the run's ``metrics.json`` does.
+
+    Parameters
+    ----------
+    result : ``pipeline.MethodResult`` (``RunPipeline.results[name]``)
+    truth : ``evaluation.trajectory_io.Trajectory`` (``RunPipeline.data.truth``)
+
+    Returns
+    -------
+    evaluation.metrics.MatchedErrors
+    """
+    from .evaluation.metrics import match
+    from .evaluation.trajectory_io import Trajectory
+
+    return match(Trajectory(result.t_s, result.ecef_m, result.available), truth)
+
+
+def latency_summary(result) -> dict[str, float]:
+    """Per-epoch processing time of an online estimator (``MethodResult.latency_s``), in ms:
+    'p50_ms', 'p95_ms', 'max_ms', 'mean_ms' and 'n' (epochs with a latency); NaN (n = 0) for
+    offline methods, which have none."""
+    lat = getattr(result, "latency_s", None)
+    lat = np.zeros(0) if lat is None else np.asarray(lat, float)
+    lat = lat[np.isfinite(lat)] * 1e3
+    if lat.size == 0:
+        return {"p50_ms": float("nan"), "p95_ms": float("nan"), "max_ms": float("nan"),
+                "mean_ms": float("nan"), "n": 0}
+    return {"p50_ms": float(np.median(lat)), "p95_ms": float(np.percentile(lat, 95)),
+            "max_ms": float(np.max(lat)), "mean_ms": float(np.mean(lat)), "n": int(lat.size)}
+
+
+def latency_table(results: dict, names: Sequence[str] | None = None) -> str:
+    """Per-epoch latency of each method (``latency_summary``) and its total runtime, markdown;
+    methods without per-epoch latencies (snapshot and batch solutions) show "–"."""
+    rows = []
+    for n in names if names is not None else list(results):
+        r = results[n]
+        s = latency_summary(r)
+        rows.append([n, _fmt(s["p50_ms"], "{:.1f}"), _fmt(s["p95_ms"], "{:.1f}"), _fmt(s["max_ms"], "{:.1f}"),
+                     _fmt(float(r.runtime_s), "{:.2f}"), "online" if s["n"] else "offline / snapshot"])
+    return markdown_table(["method", "latency p50 (ms)", "latency p95 (ms)", "latency max (ms)", "runtime (s)",
+                           "kind"], rows)
+
+
+def paired_comparison(a: "MatchedErrors", b: "MatchedErrors", t_from_s: float | None = None) -> dict[str, float]:
+    """Horizontal errors of two methods on the evaluation epochs where both have a solution
+    (and, with ``t_from_s``, whose GPS time is at least ``t_from_s``).
+
+    Returns
+    -------
+    dict
+        'n' (common epochs), 'a_mean_m', 'b_mean_m', 'a_p95_m', 'b_p95_m', 'mean_diff_m'
+        (b - a: positive when ``a`` is better), 'ratio' (b_mean / a_mean), 'a_better_share'
+        (share of the common epochs where ``a``'s error is smaller)
+    """
+    ta, tb = np.round(a.t_gps_s, 3), np.round(b.t_gps_s, 3)
+    common, ia, ib = np.intersect1d(ta, tb, return_indices=True)
+    ok = a.available[ia] & b.available[ib]
+    if t_from_s is not None:
+        ok &= common >= round(float(t_from_s), 3)
+    ha, hb = a.horizontal_m[ia][ok], b.horizontal_m[ib][ok]
+    if ha.size == 0:
+        return {k: float("nan") for k in ("a_mean_m", "b_mean_m", "a_p95_m", "b_p95_m", "mean_diff_m", "ratio",
+                                          "a_better_share")} | {"n": 0}
+    return {"n": int(ha.size), "a_mean_m": float(ha.mean()), "b_mean_m": float(hb.mean()),
+            "a_p95_m": float(np.percentile(ha, 95)), "b_p95_m": float(np.percentile(hb, 95)),
+            "mean_diff_m": float(hb.mean() - ha.mean()), "ratio": float(hb.mean() / ha.mean()),
+            "a_better_share": float(np.mean(ha < hb))}
+
+
+@dataclass
+class GraphInputs:
+    """What the pipeline's GNSS-only graph methods (``fgo_batch``, ``fgo_fixed_lag``) solve, so
+    that variants of their settings can be solved again without re-running the pipeline.
+
+    Attributes
+    ----------
+    epochs : the GNSS epochs (``gnss.epochs.GnssEpoch``), with the LiDAR perception's NLOS
+        corrections applied when the run had them
+    settings : the run's ``GraphSettings`` (variants are ``model_copy`` updates of it)
+    frame : local ENU frame;  lever_arm_m : (3,) antenna in the body frame
+    systems : constellations with a receiver clock (the WLS solution's)
+    truth : the data set's truth (``Trajectory``) or None
+    corrected : True when the epochs carry the perception's corrections
+    """
+
+    epochs: list
+    settings: "GraphSettings"
+    frame: "EnuFrame"
+    lever_arm_m: np.ndarray
+    systems: list[str]
+    truth: object | None = None
+    corrected: bool = False
+
+
+def graph_inputs(pipe) -> GraphInputs:
+    """The GNSS-only graph problem of a finished run (``RunPipeline`` after ``run()``).
+
+    The pipeline does not keep its epochs, so they are rebuilt from what it does keep, exactly
+    as it built them: the rover's code observables (``pipe.observables``), the WLS snapshot
+    solution (re-solved: a few ms), ``RunPipeline._epochs`` (base corrections in
+    double-difference mode), then the perception's per-record corrections
+    (``pipe.perception.excess_m`` / ``extra_var_m2``) when the run had a perception (it runs
+    only when ``fgo_batch``, ``fgo_fixed_lag`` or ``wls_nc`` is among the methods). Solving
+    them with the run's settings reproduces the run's ``fgo_batch`` / ``fgo_fixed_lag``.
+    """
+    from .estimators.settings import PseudorangeMode
+    from .gnss.epochs import apply_corrections
+    from .gnss.observables import code_observables
+    from .gnss.spp import Method as SppMethod
+    from .gnss.spp import SppConfig, solve_snapshot
+
+    data, cfg = pipe.data, pipe.cfg
+    rc = pipe.observables
+    s = cfg.snapshot
+    scfg = SppConfig.for_method(SppMethod.WLS, elev_mask_deg=s.elev_mask_deg, cn0_mask_dbhz=s.cn0_mask_dbhz,
+                                sigma0_m=s.sigma0_m)
+    wls = solve_snapshot(rc, scfg, data.nav, x0_ecef_m=data.rover.header.approx_pos_ecef_m, method="wls")
+    bc = None
+    if cfg.graph.pseudorange_mode == PseudorangeMode.DOUBLE_DIFFERENCE and data.base is not None:
+        bc = code_observables(data.base, data.nav, data.systems)
+    epochs = pipe._epochs(rc, bc, wls, data)
+    perc = getattr(pipe, "perception", None)
+    if perc is not None:
+        epochs = apply_corrections(epochs, perc.excess_m, perc.extra_var_m2)
+    return GraphInputs(epochs, cfg.graph, pipe.frame, np.asarray(data.lever_arm_m, float),
+                       list(wls.clock_systems), data.truth, perc is not None)
+
+
+@dataclass
+class Variant:
+    """One estimator solve of a sweep or an ablation.
+
+    Attributes
+    ----------
+    label : row label;  method : 'fgo_batch', 'fgo_fixed_lag' or 'fusion_batch'
+    settings : the graph settings solved with
+    result : ``pipeline.MethodResult`` (a fixed-lag one has its zero-delay output in
+        ``filter_result``)
+    stats, filter_stats : ``ErrorStats`` against the truth (None without truth / filter output)
+    errors : ``MatchedErrors`` (None without truth)
+    """
+
+    label: str
+    method: str
+    settings: "GraphSettings"
+    result: object
+    stats: object | None = None
+    errors: object | None = None
+    filter_stats: object | None = None
+
+    @property
+    def latency(self) -> dict[str, float]:
+        """``latency_summary`` of the result (NaN for a batch solve)."""
+        return latency_summary(self.result)
+
+
+def _variant(label: str, method: str, settings, result, truth) -> Variant:
+    from .evaluation.metrics import error_stats
+
+    v = Variant(label, method, settings, result)
+    if truth is not None:
+        v.errors = method_errors(result, truth)
+        v.stats = error_stats(v.errors)
+        if getattr(result, "filter_result", None) is not None:
+            v.filter_stats = error_stats(method_errors(result.filter_result, truth))
+    return v
+
+
+def solve_graph(inputs: GraphInputs, method: str = "fgo_batch", label: str = "", **updates) -> Variant:
+    """Solve the GNSS-only graph of ``inputs`` with the run's settings updated by ``updates``
+    (``GraphSettings`` fields, e.g. ``lag_s=5`` or ``pseudorange_robust=RobustSettings(...)``).
+
+    Parameters
+    ----------
+    inputs : ``graph_inputs(pipe)`` (or built by hand)
+    method : 'fgo_batch' (``estimators.batch.solve_batch``) or 'fgo_fixed_lag'
+        (``estimators.fixed_lag.run_fixed_lag``: the epochs streamed through the iSAM2 smoother)
+    label : row label (default: the method)
+
+    Returns
+    -------
+    Variant
+        with the result as the pipeline reports it (``pipeline._graph_result``: in undifferenced
+        mode the time tags are corrected by the receiver clock) and its errors against
+        ``inputs.truth``
+    """
+    from .estimators.batch import solve_batch
+    from .estimators.fixed_lag import run_fixed_lag
+    from .pipeline import _graph_result
+
+    g = inputs.settings.model_copy(update=updates) if updates else inputs.settings
+    if method == "fgo_batch":
+        est = solve_batch(inputs.epochs, g, inputs.frame, inputs.lever_arm_m, inputs.systems, method=method)
+    elif method == "fgo_fixed_lag":
+        est = run_fixed_lag(inputs.epochs, g, inputs.frame, inputs.lever_arm_m, inputs.systems, method=method)
+    else:
+        raise ValueError(f"method must be 'fgo_batch' or 'fgo_fixed_lag', got {method!r}")
+    res = _graph_result(method, est, g.pseudorange_mode, inputs.epochs)
+    return _variant(label or method, method, g, res, inputs.truth)
+
+
+@dataclass
+class LagSweep:
+    """``fgo_fixed_lag`` over window lengths, with ``fgo_batch`` as the lag -> infinity limit.
+
+    Attributes
+    ----------
+    lags_s : (m,) the lags;  fixed_lag : one ``Variant`` per lag;  batch : the batch solve
+    """
+
+    lags_s: np.ndarray
+    fixed_lag: list[Variant]
+    batch: Variant
+
+    def table(self) -> str:
+        """Markdown: per lag, the smoothed (each state as it leaves the window) and the zero-delay
+        (filter) horizontal errors and the per-epoch latency; the batch last."""
+        rows = []
+        for lag, v in zip(self.lags_s, self.fixed_lag):
+            st, fs, la = v.stats, v.filter_stats, v.latency
+            rows.append([f"{lag:g}", _fmt(st.h_mean_m, "{:.2f}"), _fmt(st.h_p95_m, "{:.2f}"),
+                         _fmt(st.h_max_m, "{:.2f}"), _fmt(fs.h_mean_m if fs else None, "{:.2f}"),
+                         _fmt(fs.h_p95_m if fs else None, "{:.2f}"), _fmt(la["p50_ms"], "{:.1f}"),
+                         _fmt(la["p95_ms"], "{:.1f}"), _fmt(float(v.result.runtime_s), "{:.2f}")])
+        b = self.batch.stats
+        rows.append(["batch (∞)", _fmt(b.h_mean_m, "{:.2f}"), _fmt(b.h_p95_m, "{:.2f}"), _fmt(b.h_max_m, "{:.2f}"),
+                     "–", "–", "–", "–", _fmt(float(self.batch.result.runtime_s), "{:.2f}")])
+        return markdown_table(["lag (s)", "H mean (m)", "H p95 (m)", "H max (m)", "filter H mean (m)",
+                               "filter H p95 (m)", "latency p50 (ms)", "latency p95 (ms)", "runtime (s)"], rows)
+
+
+def lag_sweep(inputs: GraphInputs, lags_s: Sequence[float]) -> LagSweep:
+    """``fgo_fixed_lag`` on the same epochs for each ``graph.lag_s`` in ``lags_s`` (one
+    ``solve_graph`` each, nothing else changed), and ``fgo_batch`` once as the reference.
+
+    Needs ``inputs.truth`` (the table and the figure are errors against it).
+    """
+    if inputs.truth is None:
+        raise ValueError("lag_sweep needs the truth (inputs.truth)")
+    lags = np.asarray([float(x) for x in lags_s])
+    fl = [solve_graph(inputs, "fgo_fixed_lag", f"lag {lag:g} s", lag_s=float(lag)) for lag in lags]
+    return LagSweep(lags, fl, solve_graph(inputs, "fgo_batch", "batch"))
+
+
+#: Kernels of the robust-kernel ablation: (kernel, k); k is on the whitened error (sigmas; for
+#: DCS GTSAM's Phi, a threshold on the squared whitened error).
+ABLATION_KERNELS: tuple[tuple[str, float], ...] = (
+    ("none", 1.0), ("huber", 1.345), ("huber", 3.0), ("cauchy", 1.0), ("cauchy", 2.0), ("cauchy", 4.0),
+    ("dcs", 1.0), ("dcs", 4.0))
+
+
+def kernel_label(kernel: str, k: float) -> str:
+    """'none' or '<kernel> k=<k>' (``kernel``: a name or a ``factors.robust.Kernel``)."""
+    name = str(getattr(kernel, "value", kernel))
+    return "none" if name == "none" else f"{name} k={k:g}"
+
+
+def kernel_ablation(inputs: GraphInputs, kernels: Sequence[tuple[str, float]] = ABLATION_KERNELS,
+                    factor: str = "pseudorange_robust", method: str = "fgo_batch") -> list[Variant]:
+    """The graph re-solved with each robust kernel on one factor type.
+
+    Parameters
+    ----------
+    inputs : ``graph_inputs(pipe)``
+    kernels : (kernel name of ``factors.robust.Kernel``, k) per variant
+    factor : the ``GraphSettings`` field to vary: 'pseudorange_robust' (pseudorange, or single
+        differences in double-difference mode) or 'doppler_robust'
+    method : 'fgo_batch' or 'fgo_fixed_lag'
+    """
+    from .estimators.settings import RobustSettings
+
+    if factor not in ("pseudorange_robust", "doppler_robust"):
+        raise ValueError(f"factor must be 'pseudorange_robust' or 'doppler_robust', got {factor!r}")
+    return [solve_graph(inputs, method, kernel_label(kn, k), **{factor: RobustSettings(kernel=kn, k=k)})
+            for kn, k in kernels]
+
+
+@dataclass
+class FusionInputs:
+    """The ``fusion_batch`` problem of a finished run with its city-model matches held fixed.
+
+    Attributes
+    ----------
+    gate : a fresh ``fusion.estimators.NlosGate`` over the run's fusion epochs (same corrections
+        and ray-casting mode)
+    frontend : the run's ``LidarFrontEnd`` (odometry, scans, city model)
+    priors : epoch -> ``PriorMatch``: the final matches of the run's ``fusion_batch``
+    initial : ``TrajectoryEstimate`` the solve starts from (the run's ``fusion_fixed_lag``, as
+        the pipeline starts its batch)
+    nlos_from : (n, 3) antenna ECEF positions the NLOS ray casting is done from (the run's
+        ``fusion_batch``)
+    settings : graph settings in the fusion's pseudorange mode
+    frame, lever_arm_m, systems, truth : as in ``GraphInputs``
+    """
+
+    gate: object
+    frontend: object
+    priors: dict
+    initial: object
+    nlos_from: np.ndarray
+    settings: "GraphSettings"
+    frame: "EnuFrame"
+    lever_arm_m: np.ndarray
+    systems: list[str]
+    truth: object | None = None
+
+
+def _estimate_from_result(r, frame, lever_arm_m: np.ndarray):
+    """A ``TrajectoryEstimate`` from a ``MethodResult`` with attitudes (poses, velocity by finite
+    differences), to initialise a batch solve."""
+    from scipy.spatial.transform import Rotation
+
+    from .estimators.result import TrajectoryEstimate
+
+    n = r.t_s.size
+    pos = np.full((n, 3), np.nan)
+    ok = r.available & np.isfinite(r.quat_xyzw).all(axis=1)
+    if np.any(ok):
+        R = Rotation.from_quat(r.quat_xyzw[ok]).as_matrix()
+        pos[ok] = frame.to_enu(r.ecef_m[ok]) - np.einsum("nij,j->ni", R, lever_arm_m)
+    vel = np.gradient(pos, r.t_s, axis=0) if n > 1 else np.zeros((n, 3))
+    return TrajectoryEstimate(r.t_s.copy(), pos, r.quat_xyzw.copy(), vel, r.ecef_m.copy(), None, {},
+                              ok.copy(), np.full(n, np.nan), r.name)
+
+
+def fusion_inputs(pipe) -> FusionInputs:
+    """The fusion problem of a run that had ``fusion_fixed_lag`` and ``fusion_batch``
+    (``pipe.fusion``: front end, gate, matches). Re-solving it is one batch solve (no matching:
+    the matches stay those of the run's final batch pass), so the kernel of the city-model
+    priors or of the GNSS factors can be varied cheaply."""
+    from .estimators.settings import PseudorangeMode
+    from .fusion.estimators import NlosGate
+
+    fu = pipe.fusion
+    if not fu or "fusion_batch" not in fu["priors"] or "fusion_fixed_lag" not in pipe.results:
+        raise ValueError("the run needs fusion_fixed_lag and fusion_batch")
+    g0 = fu["gate"]
+    fe = fu["frontend"]
+    gate = NlosGate(g0.base, g0.excess, g0.var, fe, pipe.frame, g0.mode)
+    settings = pipe.cfg.graph.model_copy(update={"pseudorange_mode": PseudorangeMode(fu["mode"])})
+    lever = np.asarray(pipe.data.lever_arm_m, float)
+    systems = graph_inputs(pipe).systems
+    return FusionInputs(gate, fe, dict(fu["priors"]["fusion_batch"]),
+                        _estimate_from_result(pipe.results["fusion_fixed_lag"], pipe.frame, lever),
+                        pipe.results["fusion_batch"].ecef_m.copy(), settings, pipe.frame, lever, systems,
+                        pipe.data.truth)
+
+
+def solve_fusion(inputs: FusionInputs, label: str = "fusion_batch", prior_kernel: tuple[str, float] | None = None,
+                 **updates) -> Variant:
+    """One batch solve of the fusion graph (GNSS, LiDAR odometry, the fixed city-model priors).
+
+    Parameters
+    ----------
+    inputs : ``fusion_inputs(pipe)``
+    prior_kernel : (kernel, k) of the city-model priors (None: the run's ``fusion.prior_robust``)
+    updates : ``GraphSettings`` fields to change (e.g. ``pseudorange_robust``)
+    """
+    import copy
+
+    from .estimators.batch import solve_batch
+    from .fusion.estimators import _extra_factory
+    from .pipeline import _graph_result
+
+    fe = inputs.frontend
+    if prior_kernel is not None:
+        fe = copy.copy(fe)  # shares scans, odometry and model; only the kernel differs
+        fe.prior_kernel = (getattr(prior_kernel[0], "value", prior_kernel[0]), float(prior_kernel[1]))
+    g = inputs.settings.model_copy(update=updates) if updates else inputs.settings
+    epochs = inputs.gate.epochs_at(inputs.nlos_from)
+    est = solve_batch(epochs, g, inputs.frame, inputs.lever_arm_m, inputs.systems, "fusion_batch",
+                      extra=_extra_factory(fe, inputs.priors), initial=inputs.initial)
+    res = _graph_result("fusion_batch", est, g.pseudorange_mode, epochs)
+    return _variant(label, "fusion_batch", g, res, inputs.truth)
+
+
+def variants_table(variants: Sequence[Variant], first: str = "variant") -> str:
+    """Errors (and latency when online) of solved variants, markdown, in the given order."""
+    rows = []
+    for v in variants:
+        st, la = v.stats, v.latency
+        get = (lambda k: getattr(st, k)) if st is not None else (lambda k: None)
+        rows.append([v.label, _fmt(get("h_mean_m"), "{:.2f}"), _fmt(get("h_rms_m"), "{:.2f}"),
+                     _fmt(get("h_p95_m"), "{:.2f}"), _fmt(get("h_max_m"), "{:.2f}"), _fmt(get("v_rms_m"), "{:.2f}"),
+                     _fmt(get("availability"), "{:.1%}"), _fmt(la["p95_ms"], "{:.1f}"),
+                     _fmt(float(v.result.runtime_s), "{:.2f}")])
+    return markdown_table([first, "H mean (m)", "H RMS (m)", "H p95 (m)", "H max (m)", "V RMS (m)", "availability",
+                           "latency p95 (ms)", "runtime (s)"], rows)
+
+
+def plot_latency(results: dict, names: Sequence[str], title: str = ""):
+    """Per-epoch processing time (``MethodResult.latency_s``) of online estimators over time
+    (log scale). Returns a ``matplotlib.figure.Figure``."""
+    from .evaluation.plots import COLORS
+
+    fig = _figure((10, 3.8))
+    ax = fig.subplots()
+    t0 = min(float(results[n].t_s[0]) for n in names)
+    for n in names:
+        r = results[n]
+        if r.latency_s is None or not np.isfinite(r.latency_s).any():
+            continue
+        ax.plot(r.t_s - t0, np.asarray(r.latency_s) * 1e3, "o-", ms=3, lw=1, color=COLORS.get(n),
+                label=f"{n} (p95 {latency_summary(r)['p95_ms']:.0f} ms)")
+    ax.set_yscale("log")
+    ax.set_xlabel("time since start (s)")
+    ax.set_ylabel("processing time of the epoch (ms)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Per-epoch latency")
+    return fig
+
+
+def plot_lag_sweep(sweep: LagSweep, title: str = ""):
+    """Left: mean and 95th-percentile horizontal error of ``fgo_fixed_lag`` against the lag
+    (smoothed and zero-delay outputs), the batch as horizontal lines; right: per-epoch latency
+    p50 / p95 against the lag. Returns a ``matplotlib.figure.Figure``."""
+    fig = _figure((11, 4.2))
+    ax1, ax2 = fig.subplots(1, 2)
+    lags = sweep.lags_s
+    st = [v.stats for v in sweep.fixed_lag]
+    fs = [v.filter_stats for v in sweep.fixed_lag]
+    ax1.plot(lags, [s.h_mean_m for s in st], "o-", color="#ff7f0e", label="fixed-lag smoothed: mean")
+    ax1.plot(lags, [s.h_p95_m for s in st], "s--", color="#ff7f0e", label="fixed-lag smoothed: p95")
+    if all(f is not None for f in fs):
+        ax1.plot(lags, [f.h_mean_m for f in fs], "o-", color="#f7b6d2", label="zero-delay (filter): mean")
+        ax1.plot(lags, [f.h_p95_m for f in fs], "s--", color="#f7b6d2", label="zero-delay (filter): p95")
+    b = sweep.batch.stats
+    ax1.axhline(b.h_mean_m, color="#d62728", lw=1, label=f"batch: mean {b.h_mean_m:.2f} m")
+    ax1.axhline(b.h_p95_m, color="#d62728", lw=1, ls="--", label=f"batch: p95 {b.h_p95_m:.2f} m")
+    ax1.set_xlabel("lag (s)")
+    ax1.set_ylabel("horizontal error (m)")
+    ax1.set_ylim(bottom=0)
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=7)
+    la = [v.latency for v in sweep.fixed_lag]
+    ax2.plot(lags, [x["p50_ms"] for x in la], "o-", color="#1f77b4", label="p50")
+    ax2.plot(lags, [x["p95_ms"] for x in la], "s--", color="#1f77b4", label="p95")
+    ax2.set_xlabel("lag (s)")
+    ax2.set_ylabel("per-epoch latency (ms)")
+    ax2.set_ylim(bottom=0)
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    fig.suptitle(title or "fgo_fixed_lag over the window length")
+    return fig
+
+
+def plot_kernel_ablation(groups: dict[str, Sequence[Variant]], title: str = ""):
+    """Bar plot of a robust-kernel ablation: one panel per group (name -> variants), mean
+    horizontal error as bars and the 95th percentile as markers. Returns a
+    ``matplotlib.figure.Figure``."""
+    fig = _figure((4.2 * len(groups) + 1, 4.2))
+    axes = np.atleast_1d(fig.subplots(1, len(groups)))
+    for ax, (name, vs) in zip(axes, groups.items()):
+        x = np.arange(len(vs))
+        mean = [v.stats.h_mean_m for v in vs]
+        p95 = [v.stats.h_p95_m for v in vs]
+        colors = ["#7f7f7f" if v.label == "none" else {"huber": "#1f77b4", "cauchy": "#2ca02c", "dcs": "#9467bd"}
+                  .get(v.label.split()[0], "#ff7f0e") for v in vs]
+        ax.bar(x, mean, color=colors, alpha=0.85, label="H mean")
+        ax.plot(x, p95, "kv", ms=6, label="H p95")
+        ax.set_xticks(x, [v.label for v in vs], rotation=45, ha="right", fontsize=8)
+        ax.set_ylabel("horizontal error (m)")
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=7)
+    fig.suptitle(title or "Robust-kernel ablation")
+    return fig
+
+
+__all__ += [
+    "method_errors", "latency_summary", "latency_table", "paired_comparison", "GraphInputs", "graph_inputs",
+    "Variant", "solve_graph", "LagSweep", "lag_sweep", "ABLATION_KERNELS", "kernel_label", "kernel_ablation",
+    "FusionInputs", "fusion_inputs", "solve_fusion", "variants_table", "plot_latency", "plot_lag_sweep",
+    "plot_kernel_ablation",
+]

@@ -122,6 +122,7 @@ class PerceptionSettings(_Model):
     no_reflector: str = Field("exclude", pattern="^(exclude|downweight)$")
     correction_sigma_m: float = Field(4.0, gt=0)
     wls_nc_restore: bool = True
+    city_model_nlos: bool = True
     skyplots: int = Field(3, ge=0, le=20)
 
 

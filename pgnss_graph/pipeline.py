@@ -445,14 +445,16 @@ class RunPipeline:
                         data.R_body_lidar, data.t_body_lidar_m,
                         data.footprints if p.use_city_model else [], p.default_height_m, nl,
                         p.cn0_deficit_db, g.elev_mask_deg, p.lidar_topic, p.imu_topic,
-                        progress=lambda f: self.progress("perception", f))
+                        progress=lambda f: self.progress("perception", f),
+                        city_model_nlos=p.city_model_nlos and p.use_city_model)
         self.perception = perc
         if Method.WLS_NC in self.cfg.methods:
             t0 = time.perf_counter()
             scfg = SppConfig.for_method(SppMethod.WLS, **spp_cfg)
             var = perc.extra_var_m2
             if p.wls_nc_restore:
-                var = _restore_for_geometry(rc, var, wls_sol.clock_systems, NlosConfig().downweight_sigma_m)
+                var = _restore_for_geometry(rc, var, wls_sol.clock_systems, NlosConfig().downweight_sigma_m,
+                                            wls_sol.pos_ecef_m, scfg.max_gdop, scfg.elev_mask_deg)
             extra = np.where(np.isfinite(var), perc.excess_m, np.nan)
             sol = solve_snapshot(rc, scfg, data.nav, x0_ecef_m=x0, extra_m=extra,
                                  var_extra_m2=np.where(np.isfinite(var), var, 0.0), method="wls_nc")
@@ -695,26 +697,55 @@ def _needs_wls(cfg: RunConfig) -> bool:
     return any(m in cfg.methods for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.WLS_NC))
 
 
-def _restore_for_geometry(rc, extra_var_m2: np.ndarray, systems, sigma_m: float) -> np.ndarray:
+def _restore_for_geometry(rc, extra_var_m2: np.ndarray, systems, sigma_m: float,
+                          pos_ecef_m: np.ndarray | None = None, max_gdop: float = 30.0,
+                          elev_mask_deg: float = 0.0) -> np.ndarray:
     """Per-record extra variance (m^2, inf = excluded) with the fewest excluded signals restored.
 
     Pure exclusion leaves some canyon epochs with fewer satellites than unknowns (3 + one clock per
-    constellation) and loses them. In such an epoch the excluded signals with the highest C/N0 (the
-    least attenuated, so the likeliest to be LOS or short-delay) come back, down-weighted to
-    ``sigma_m``, until the epoch has one more signal than unknowns.
+    constellation), or with a geometry whose GDOP fails the snapshot's gate, and loses them. In
+    such an epoch the excluded signals with the highest C/N0 (the least attenuated, so the
+    likeliest to be LOS or short-delay) come back, down-weighted to ``sigma_m``, one at a time,
+    until the epoch has one more signal than unknowns and (when ``pos_ecef_m`` (n_epochs, 3), the
+    receiver positions to compute the geometry at, is given) a GDOP within ``max_gdop``.
     """
+    from .frames import azimuth_elevation
+
     var = extra_var_m2.copy()
-    kept = rc.usable & np.isfinite(var)
-    n_kept = np.bincount(rc.epoch[kept], minlength=rc.n_epochs)
-    need = np.full(rc.n_epochs, 3)
-    for s in systems:
-        need += np.bincount(rc.epoch[kept & (rc.system == s)], minlength=rc.n_epochs) > 0
-    cand = rc.usable & ~np.isfinite(var)
-    for e in np.nonzero((n_kept < need) & (np.bincount(rc.epoch[cand], minlength=rc.n_epochs) > 0))[0]:
-        idx = np.nonzero(cand & (rc.epoch == e))[0]
-        cn0 = np.where(np.isfinite(rc.cn0_dbhz[idx]), rc.cn0_dbhz[idx], -np.inf)
-        n_back = int(need[e] - n_kept[e] + 1)
-        var[idx[np.argsort(-cn0, kind="stable")[:n_back]]] = sigma_m ** 2
+    el = np.full(rc.epoch.size, np.pi / 2)
+    if pos_ecef_m is not None:
+        for e in range(rc.n_epochs):
+            m = rc.epoch == e
+            if np.isfinite(pos_ecef_m[e]).all():
+                _, el[m] = azimuth_elevation(pos_ecef_m[e], np.where(np.isfinite(rc.sat_pos_ecef_m[m]),
+                                                                       rc.sat_pos_ecef_m[m], 1e7))
+    above = rc.usable & (el >= np.deg2rad(elev_mask_deg))
+
+    def gdop(idx: np.ndarray, e: int) -> float:
+        if pos_ecef_m is None or not np.isfinite(pos_ecef_m[e]).all():
+            return 0.0
+        u = rc.sat_pos_ecef_m[idx] - pos_ecef_m[e]
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        sy = sorted(set(rc.system[idx]))
+        G = np.column_stack([-u] + [(rc.system[idx] == q).astype(float) for q in sy])
+        try:
+            return float(np.sqrt(np.trace(np.linalg.inv(G.T @ G))))
+        except np.linalg.LinAlgError:
+            return np.inf
+
+    for e in range(rc.n_epochs):
+        m = np.nonzero((rc.epoch == e) & above)[0]
+        cand = m[~np.isfinite(var[m])]
+        if cand.size == 0:
+            continue
+        cand = cand[np.argsort(-np.where(np.isfinite(rc.cn0_dbhz[cand]), rc.cn0_dbhz[cand], -np.inf), kind="stable")]
+        for c in [None] + list(cand):
+            if c is not None:
+                var[c] = sigma_m ** 2
+            kept = m[np.isfinite(var[m])]
+            need = 3 + len(set(rc.system[kept]) & set(systems))
+            if kept.size >= need + 1 and gdop(kept, e) <= max_gdop:
+                break
     return var
 
 

@@ -136,3 +136,9 @@ def test_main_job_on_the_built_in_scenario(tmp_path):
     cm = fu["nlos_by_ray_casting"]["city_model"]
     assert cm["recall"] >= 0.9 and cm["precision"] >= 0.6  # measured 0.99 / 0.72
     assert (out / "plots" / "city_model_priors.png").exists() and (out / "plots" / "city_model_nees.png").exists()
+    nees = fu["matching"]["fusion_batch"]
+    assert 2.0 <= nees["nees_mean"] <= 4.0 and nees["inside_95_ellipsoid"] >= 0.85  # measured 3.16 (band 2.68-3.34), 93 %
+    # issue 7: the graph beats the reference UKF on the same stream (measured 0.72 vs 1.11 m)
+    assert m["ukf"]["availability"] >= 0.95 and m["ukf"]["h_mean_m"] <= 2.0
+    assert m["fusion_batch"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]
+    assert m["fusion_fixed_lag"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]

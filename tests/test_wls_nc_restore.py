@@ -34,3 +34,35 @@ def test_second_constellation_counts_as_an_unknown():
     out = _restore_for_geometry(rc, var, ["G", "C"], 30.0)
     # kept: 2 G + 1 C = 3 < 5 unknowns -> 3 restored, all excluded ones of epoch 0
     assert np.all(np.isfinite(out[[3, 4, 5]]))
+
+
+def _gdop(u: np.ndarray) -> float:
+    G = np.column_stack([-u, np.ones(len(u))])
+    return float(np.sqrt(np.trace(np.linalg.inv(G.T @ G))))
+
+
+def test_a_bad_geometry_gets_the_strongest_signal_back():
+    """Enough satellites but clustered: GDOP above the gate until one excluded signal returns."""
+    from pgnss_graph.frames import EnuFrame
+
+    frame = EnuFrame.at_geodetic(np.deg2rad(22.3), np.deg2rad(114.2), 5.0)
+    rx = frame.to_ecef(np.zeros((1, 3)))[0]
+
+    def sat(az_deg, el_deg):
+        az, el = np.deg2rad(az_deg), np.deg2rad(el_deg)
+        d = np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
+        return frame.to_ecef(2.2e7 * d[None, :])[0]
+
+    dirs = [(0, 60), (10, 62), (20, 58), (5, 70), (15, 65), (180, 30), (190, 35)]
+    pos = np.array([sat(a, e) for a, e in dirs])
+    u = (pos - rx) / np.linalg.norm(pos - rx, axis=1, keepdims=True)
+    assert _gdop(u[:5]) > 30.0 and _gdop(u[:6]) < 30.0  # the construction does what it says
+    var = np.zeros(7)
+    var[[5, 6]] = np.inf
+    cn0 = np.array([45, 45, 45, 45, 45, 40, 35], float)
+    rc = SimpleNamespace(epoch=np.zeros(7, int), n_epochs=1, usable=np.ones(7, bool),
+                         system=np.array(["G"] * 7), cn0_dbhz=cn0, sat_pos_ecef_m=pos)
+    out = _restore_for_geometry(rc, var, ["G"], 30.0, pos_ecef_m=rx[None, :], max_gdop=30.0)
+    assert out[5] == 900.0 and np.isinf(out[6])  # one signal (the stronger) was enough
+    # without positions only the count rule applies: 5 kept >= 4 unknowns + 1 -> untouched
+    assert np.all(np.isinf(_restore_for_geometry(rc, var, ["G"], 30.0)[[5, 6]]))

@@ -49,3 +49,30 @@ def specular_reflections(a_enu: np.ndarray, s_enu: np.ndarray, walls: Walls, max
     along = np.einsum("ij,ij->i", p[:, :2] - walls.p0[wk], d2[wk]) / seg_len[wk]
     inside = (along >= 0.0) & (along <= seg_len[wk]) & (p[:, 2] >= walls.z0[wk]) & (p[:, 2] <= walls.z1[wk])
     return si[inside], wk[inside], p[inside], 2.0 * al[inside] * cc[inside]
+
+
+def validated_reflection_excess(a_enu: np.ndarray, s_enu: np.ndarray, walls: Walls, scene,
+                                max_dist: float) -> np.ndarray:
+    """(n,) shortest excess path (m) of a single-bounce reflection whose two legs are free in
+    ``scene`` (a :class:`~pgnss_graph.citymodel.mesh.RayScene` of the same model as ``walls``);
+    inf where no wall gives one.
+
+    The legs are checked as the simulator checks them: from just off the reflection point
+    towards the satellite (unbounded) and back to the antenna (up to 0.1 m short of it).
+    """
+    s = np.asarray(s_enu, float).reshape(-1, 3)
+    best = np.full(len(s), np.inf)
+    if len(s) == 0 or len(walls) == 0:
+        return best
+    a = np.asarray(a_enu, float)
+    si, _, p, exc = specular_reflections(a, s, walls, max_dist)
+    if si.size == 0:
+        return best
+    to_a = a[None, :] - p
+    d_a = np.linalg.norm(to_a, axis=1)
+    to_a /= d_a[:, None]
+    start = p + 0.05 * to_a
+    ok = ~scene.blocked(start, s[si])
+    ok &= ~scene.blocked(start, to_a, d_a - 0.1)
+    np.minimum.at(best, si[ok], exc[ok])
+    return best

@@ -25,7 +25,7 @@ from ..gnss.time import gps_seconds
 from .cn0_model import Cn0Envelope
 from .frontend import PerceptionFrontEnd
 from .height import HeightSource
-from .nlos import LOS, NlosConfig, NoReflector
+from .nlos import CORRECTED, DOWNWEIGHTED, EXCLUDED, LOS, NlosConfig, NoReflector
 from .segmentation import SegmentationConfig
 from .surfaces import SurfaceConfig
 from .skyplot import TopEdges
@@ -74,7 +74,7 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
              lidar_topic: str = "/lidar/points", imu_topic: str | None = "/imu/data",
              fov_top_deg: float = 10.0, max_frame_offset_s: float = 0.06,
              seg_cfg: SegmentationConfig | None = None, surf_cfg: SurfaceConfig | None = None,
-             progress=None) -> PerceptionResult:
+             progress=None, city_model_nlos: bool = False) -> PerceptionResult:
     """Run the perception front end over a data set.
 
     Parameters
@@ -86,11 +86,24 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
     footprints : city model in ENU for the height extension (may be empty)
     cn0_deficit_db : geometric NLOS flags are confirmed by a C/N0 this far below the receiver's
         LOS level at that elevation (None: geometry only)
+    city_model_nlos : also use ``footprints`` where the LiDAR cannot see: a signal whose line of
+        sight the model blocks is a geometric NLOS candidate even without a detected wall
+        (buildings beyond the LiDAR's range or hidden behind others), and an NLOS signal
+        without a LiDAR reflector is corrected by the model's shortest reflection whose two
+        legs are free in the model. LiDAR decisions stay first: a LiDAR correction is kept.
     """
     cfg = nlos_cfg or NlosConfig()
     fe = PerceptionFrontEnd(HeightSource(list(footprints), default_height_m=default_height_m),
                             R_body_lidar, t_body_lidar_m, fov_top_deg=fov_top_deg, nlos=cfg,
                             seg=seg_cfg or SegmentationConfig(), surf=surf_cfg or SurfaceConfig())
+    city = None
+    if city_model_nlos and footprints:
+        from ..citymodel.mesh import extrude
+        from ..citymodel.reflection import validated_reflection_excess
+        from ..citymodel.visibility import CityVisibility
+
+        vis = CityVisibility(list(footprints))
+        city = (vis, extrude(list(footprints))[1], validated_reflection_excess)
     n = co.pr_m.size
     action = np.full(n, LOS, dtype="<U12")
     nlos = np.zeros(n, bool)
@@ -139,6 +152,8 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
         s = (co.sat_pos_ecef_m[recs] - ant) @ frame.R_enu_ecef.T
         s /= np.linalg.norm(s, axis=1, keepdims=True)
         dec = fe.decide(ts, ant_enu, s, az, el)
+        if city is not None:
+            dec = _with_city_model(dec, city, ant_enu, s, cfg)
         flag = dec.nlos.copy()
         if env is not None:
             weak = env.deficit_db(el, co.cn0_dbhz[recs]) > cn0_deficit_db
@@ -156,6 +171,30 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
     result.frames_skipped += fe.skipped
     result.seconds_per_frame = (time.perf_counter() - t0) / max(result.frames_used, 1)
     return result
+
+
+def _with_city_model(dec, city, ant_enu: np.ndarray, s: np.ndarray, cfg: NlosConfig):
+    """LiDAR decision completed by the city model (see ``perceive``'s ``city_model_nlos``)."""
+    import dataclasses
+
+    vis, walls, excess_of = city
+    blocked = vis.blocked(ant_enu, s)
+    nlos = dec.nlos | blocked
+    need = nlos & (dec.action != CORRECTED)
+    if not np.any(need):
+        return dataclasses.replace(dec, nlos=nlos)
+    action, exc, var = dec.action.copy(), dec.excess_m.copy(), dec.extra_var_m2.copy()
+    e = excess_of(ant_enu, s[need], walls, vis.scene, cfg.max_reflection_distance_m)
+    idx = np.nonzero(need)[0]
+    has = np.isfinite(e)
+    action[idx[has]], exc[idx[has]], var[idx[has]] = CORRECTED, e[has], cfg.correction_sigma_m ** 2
+    rest = idx[~has]
+    if cfg.no_reflector == NoReflector.EXCLUDE:
+        action[rest], var[rest] = EXCLUDED, np.inf
+    else:
+        action[rest], var[rest] = DOWNWEIGHTED, cfg.downweight_sigma_m ** 2
+    exc[rest] = 0.0
+    return dataclasses.replace(dec, nlos=nlos, action=action, excess_m=exc, extra_var_m2=var)
 
 
 def _imu_attitude(bag: Path, topic: str, t_s: np.ndarray) -> np.ndarray | None:
