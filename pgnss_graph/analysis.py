@@ -1132,11 +1132,12 @@ def plot_kernel_ablation(groups: dict[str, Sequence[Variant]], title: str = ""):
                   .get(v.label.split()[0], "#ff7f0e") for v in vs]
         ax.bar(x, mean, color=colors, alpha=0.85, label="H mean")
         ax.plot(x, p95, "kv", ms=6, label="H p95")
+        ax.set_ylim(0, 1.3 * max(max(p95), max(mean), 1e-3))
         ax.set_xticks(x, [v.label for v in vs], rotation=45, ha="right", fontsize=8)
         ax.set_ylabel("horizontal error (m)")
         ax.set_title(name, fontsize=9)
         ax.grid(alpha=0.3, axis="y")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, ncol=2, loc="upper center")
     fig.suptitle(title or "Robust-kernel ablation")
     return fig
 

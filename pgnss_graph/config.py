@@ -110,6 +110,10 @@ class PerceptionSettings(_Model):
     back the strongest excluded signals, down-weighted, instead of losing the epoch (availability
     up, mean error up a little: on the built-in canyon 89.6 % -> 92.3 % against wls's 93.0 %, and
     14.1 m -> 14.6 m). False gives the paper's pure exclusion.
+    ``city_model_nlos``: the city model completes the LiDAR where it sees no wall (model-blocked
+    signals are NLOS candidates, still confirmed by C/N0; NLOS signals without a LiDAR reflector
+    take the model's shortest reflection with both legs free). On the built-in canyon precision
+    0.947 -> 0.933, recall 0.741 -> 0.947, wls_nc 14.6 -> 11.0 m. False: the LiDAR alone (Wen et al.).
     """
 
     enabled: Optional[bool] = None

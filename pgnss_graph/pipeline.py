@@ -256,7 +256,9 @@ class RunPipeline:
             frame = EnuFrame.at(wls_sol.pos_ecef_m[np.nonzero(wls_sol.available)[0][0]])
         graph_methods = [m for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG) if m in cfg.methods]
         self.perception = None
-        if graph_methods or Method.WLS_NC in cfg.methods:
+        # the fusion methods and the UKF use the perception's corrections too
+        wants_fusion = any(m in cfg.methods for m in (Method.FUSION_BATCH, Method.FUSION_FIXED_LAG, Method.UKF))
+        if graph_methods or Method.WLS_NC in cfg.methods or wants_fusion:
             if wls_sol is None or not np.any(wls_sol.available):
                 for m in graph_methods + ([Method.WLS_NC] if Method.WLS_NC in cfg.methods else []):
                     errors[m.value] = "no epoch has a snapshot fix to start from"
@@ -616,7 +618,7 @@ class RunPipeline:
             cm = {"city_model": nlos_scores(gate.blocked_rec[: tn.size], tn, ev)}
             if self.perception is not None:
                 both = ev & self.perception.evaluated
-                cm["lidar_same_signals"] = nlos_scores(self.perception.nlos, tn, both)
+                cm["perception_same_signals"] = nlos_scores(self.perception.nlos, tn, both)
             block["nlos_by_ray_casting"] = cm
         return block, plots
 
@@ -694,7 +696,8 @@ def gps_seconds_of(co) -> np.ndarray:
 
 
 def _needs_wls(cfg: RunConfig) -> bool:
-    return any(m in cfg.methods for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.WLS_NC))
+    return any(m in cfg.methods for m in (Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.WLS_NC,
+                                          Method.FUSION_BATCH, Method.FUSION_FIXED_LAG, Method.UKF))
 
 
 def _restore_for_geometry(rc, extra_var_m2: np.ndarray, systems, sigma_m: float,

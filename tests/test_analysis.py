@@ -1,6 +1,7 @@
 """The notebooks' library helpers (``pgnss_graph.analysis``), checked on explicit constructions:
 tables, the simulator's per-signal truth, correction errors, recomputed NLOS decisions and
-threshold sweeps, detector combinations, figures."""
+threshold sweeps, detector combinations, figures; latency and paired comparisons, and the graph
+variants (lag sweep, robust-kernel ablation) on constructed GNSS epochs."""
 
 from __future__ import annotations
 
@@ -10,6 +11,13 @@ import numpy as np
 import pytest
 
 from pgnss_graph import analysis as A
+from pgnss_graph.estimators.batch import solve_batch
+from pgnss_graph.estimators.settings import GraphSettings, PseudorangeMode
+from pgnss_graph.evaluation.metrics import MatchedErrors
+from pgnss_graph.evaluation.trajectory_io import Trajectory
+from pgnss_graph.pipeline import MethodResult, _graph_result
+from pgnss_graph.sim.synthetic_gnss import FRAME as SYN_FRAME
+from pgnss_graph.sim.synthetic_gnss import LEVER_ARM_M, synthetic_epochs
 from pgnss_graph.evaluation.nlos_metrics import nlos_scores, truth_labels
 from pgnss_graph.frames import EnuFrame
 from pgnss_graph.gnss.observables import CodeObservables
@@ -323,3 +331,101 @@ def test_figures_and_skyplots(tmp_path, sat_csv):
     paths = A.skyplots(perc, co, truth, tmp_path / "sky", [0, 1], "test")
     assert [p.name for p in paths] == ["skyplot_epoch0000.png", "skyplot_epoch0001.png"]
     assert all(p.stat().st_size > 5000 for p in paths)
+
+
+# --- estimator comparisons: latency, paired errors, graph variants ------------------------
+
+
+def test_latency_summary_table_and_paired_comparison():
+    t = np.arange(4.0)
+    online = MethodResult("online", t, np.zeros((4, 3)), np.ones(4, bool), 0.5,
+                          latency_s=np.array([0.001, 0.002, np.nan, 0.004]))
+    offline = MethodResult("offline", t, np.zeros((4, 3)), np.ones(4, bool), 0.1)
+    s = A.latency_summary(online)
+    assert s["n"] == 3 and s["p50_ms"] == pytest.approx(2.0) and s["max_ms"] == pytest.approx(4.0)
+    assert A.latency_summary(offline)["n"] == 0 and math.isnan(A.latency_summary(offline)["p95_ms"])
+    lines = A.latency_table({"online": online, "offline": offline}).splitlines()
+    assert lines[2].startswith("| online | 2.0 |") and lines[2].endswith("| 0.50 | online |")
+    assert lines[3] == "| offline | – | – | – | 0.10 | offline / snapshot |"
+    # a: 1 m east on epochs 0-2, no solution at 3; b: 2, 3, 0.5, 4 m
+    a = MatchedErrors(t, np.array([[1.0, 0, 0], [1, 0, 0], [1, 0, 0], [np.nan] * 3]),
+                      np.array([True, True, True, False]))
+    b = MatchedErrors(t, np.array([[2.0, 0, 0], [0, 3, 0], [0.5, 0, 0], [4, 0, 0]]), np.ones(4, bool))
+    c = A.paired_comparison(a, b)
+    assert c["n"] == 3 and c["a_mean_m"] == pytest.approx(1.0) and c["b_mean_m"] == pytest.approx(5.5 / 3)
+    assert c["mean_diff_m"] == pytest.approx(2.5 / 3) and c["a_better_share"] == pytest.approx(2 / 3)
+    late = A.paired_comparison(a, b, t_from_s=1.0)
+    assert late["n"] == 2 and late["b_mean_m"] == pytest.approx(1.75)
+
+
+@pytest.fixture(scope="module")
+def graph_problem():
+    """30 constructed epochs (1 m noise) with a 60 m NLOS-like delay on one satellite for 10 s."""
+    eps, ant = synthetic_epochs(30, 1.0, seed=4)
+    for k in range(10, 20):
+        eps[k].pr_m[2] += 60.0
+    truth = Trajectory(np.array([e.t_s for e in eps]), ant, np.ones(30, bool))
+    return A.GraphInputs(eps, GraphSettings(marginals=False), SYN_FRAME, LEVER_ARM_M, ["G", "C"], truth)
+
+
+def test_lag_sweep_tends_to_the_batch(graph_problem):
+    gi = graph_problem
+    sw = A.lag_sweep(gi, [2, 10, 40])
+    assert [v.label for v in sw.fixed_lag] == ["lag 2 s", "lag 10 s", "lag 40 s"]
+    assert [v.settings.lag_s for v in sw.fixed_lag] == [2.0, 10.0, 40.0]
+    assert gi.settings.lag_s == 20.0  # the variants are copies
+    b = sw.batch.stats
+    assert b.availability == 1.0 and b.h_mean_m < 0.5
+    # a window longer than the drive marginalises nothing: the smoothed output is the batch's
+    assert abs(sw.fixed_lag[-1].stats.h_mean_m - b.h_mean_m) < 0.05
+    for v in sw.fixed_lag:
+        assert v.filter_stats is not None and v.filter_stats.h_mean_m >= v.stats.h_mean_m - 0.05
+        assert v.latency["n"] == 30 and math.isfinite(v.latency["p95_ms"])
+        assert v.result.filter_result.name == "fgo_fixed_lag_filter"
+    lines = sw.table().splitlines()
+    assert lines[0].startswith("| lag (s) | H mean (m) | H p95 (m) |") and len(lines) == 2 + 4
+    assert lines[2].startswith("| 2 |") and lines[-1].startswith("| batch (∞) |")
+    with pytest.raises(ValueError, match="truth"):
+        A.lag_sweep(A.GraphInputs(gi.epochs, gi.settings, gi.frame, gi.lever_arm_m, gi.systems), [5])
+
+
+def test_kernel_ablation_and_solve_graph(graph_problem):
+    gi = graph_problem
+    ab = A.kernel_ablation(gi, [("none", 1.0), ("huber", 1.345), ("cauchy", 2.0)])
+    assert [v.label for v in ab] == ["none", "huber k=1.345", "cauchy k=2"]
+    assert [v.settings.pseudorange_robust.kernel.value for v in ab] == ["none", "huber", "cauchy"]
+    none, huber, cauchy = (v.stats.h_mean_m for v in ab)
+    assert none > 3.0 > huber > cauchy  # the delayed satellite pulls the unprotected solution away
+    # the run's settings are Cauchy k = 2 on the pseudoranges: the same solve as the default variant
+    d = A.solve_graph(gi, "fgo_batch")
+    np.testing.assert_allclose(d.result.ecef_m, ab[2].result.ecef_m, atol=1e-9)
+    t = A.variants_table(ab).splitlines()
+    assert t[0].startswith("| variant | H mean (m) |") and t[2].startswith("| none |") and len(t) == 5
+    assert A.kernel_label("none", 3.0) == "none" and A.kernel_label("dcs", 1.0) == "dcs k=1"
+    with pytest.raises(ValueError, match="method"):
+        A.solve_graph(gi, "ukf")
+    with pytest.raises(ValueError, match="factor"):
+        A.kernel_ablation(gi, [("huber", 1.0)], factor="lidar_robust")
+
+
+def test_estimate_from_result_keeps_the_poses():
+    eps, _ = synthetic_epochs(20, 0.5, seed=5)
+    est = solve_batch(eps, GraphSettings(marginals=False), SYN_FRAME, LEVER_ARM_M, ["G", "C"])
+    r = _graph_result("x", est, PseudorangeMode.DOUBLE_DIFFERENCE, eps)  # no clock shift of the tags
+    back = A._estimate_from_result(r, SYN_FRAME, LEVER_ARM_M)
+    np.testing.assert_allclose(back.pos_enu_m, est.pos_enu_m, atol=1e-6)
+    np.testing.assert_allclose(back.quat_xyzw, est.quat_xyzw)
+    assert back.available.all() and np.abs(back.vel_enu_m_s - est.vel_enu_m_s).max() < 1.0
+
+
+def test_comparison_figures(graph_problem):
+    gi = graph_problem
+    sw = A.lag_sweep(gi, [2, 40])
+    fig = A.plot_lag_sweep(sw)
+    assert len(fig.axes) == 2 and fig.axes[0].get_xlabel() == "lag (s)"
+    ab = A.kernel_ablation(gi, [("none", 1.0), ("cauchy", 2.0)])
+    fig = A.plot_kernel_ablation({"pseudorange": ab, "again": ab})
+    assert len(fig.axes) == 2 and [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["none", "cauchy k=2"]
+    fig = A.plot_latency({"fgo_fixed_lag": sw.fixed_lag[0].result, "fgo_batch": sw.batch.result},
+                         ["fgo_fixed_lag", "fgo_batch"])
+    assert len(fig.axes[0].get_lines()) == 1  # the batch has no per-epoch latency

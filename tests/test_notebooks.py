@@ -5,7 +5,7 @@ Each notebook is executed with nbclient in a kernel that is this interpreter (th
 be installed by hand and none elsewhere on the machine can take its place); the executed copy is
 written to ``tmp_path``. The run folders go to ``tmp_path`` too (``$PGNSS_NOTEBOOK_OUT``); the
 simulated data set and the odometry come from the usual cache (``~/.cache/pgnss_graph`` or
-``$PGNSS_CACHE_DIR``). Each notebook takes about 30 s with a warm cache, hence ``slow``.
+``$PGNSS_CACHE_DIR``). Each notebook takes 30-50 s with a warm cache, hence ``slow``.
 """
 
 from __future__ import annotations
@@ -85,6 +85,19 @@ def _number(cell: str) -> float:
     return float(cell.rstrip("%")) / (100.0 if cell.endswith("%") else 1.0)
 
 
+def _table(markdown: str, header_start: str) -> list[list[str]]:
+    """The body rows (cells) of the first table whose header line starts with ``header_start``
+    (up to the next non-table line or the header of the next table: ``_markdown`` joins the
+    outputs line by line)."""
+    lines = markdown[markdown.index(header_start):].splitlines() + [""]
+    rows = []
+    for line, after in zip(lines[2:], lines[3:]):  # after the header and its separator
+        if not line.startswith("|") or after.startswith("|---"):
+            break
+        rows.append([c.strip() for c in line.strip().strip("|").split("|")])
+    return rows
+
+
 @pytest.mark.slow
 def test_quick_start_notebook(run_notebook, tmp_path):
     nb, seconds = run_notebook("01_quick_start.ipynb")
@@ -128,3 +141,44 @@ def test_nlos_analysis_notebook(run_notebook, tmp_path):
     assert 0.0 < float(city[1]) <= 1.0 and 0.0 < float(city[2]) <= 1.0
     assert _row(md, "either (OR)")
     print(f"02_nlos_analysis: {seconds:.1f} s")
+
+
+@pytest.mark.slow
+def test_estimator_comparison_notebook(run_notebook, tmp_path):
+    nb, seconds = run_notebook("03_estimator_comparison.ipynb")
+    _check_ran(nb)
+    # UKF vs graph error over time and CDF, latency, lag sweep, kernel ablation
+    assert _n_png(nb) >= 5
+    md = _markdown(nb)
+    table = "| method | H mean (m) |"
+    for name in ("ukf", "fusion_batch", "fusion_fixed_lag", "fgo_batch"):
+        row = [_number(c) for c in _row(md, name, table)[1:]]
+        assert len(row) == 8 and all(math.isfinite(v) for v in row), name
+    assert _number(_row(md, "fusion_batch", table)[7]) == 1.0  # availability
+    assert 0.8 < _number(_row(md, "ukf", table)[7]) <= 1.0  # the UKF's static start reports nothing
+    # the margin between the graph and the UKF, on their common epochs
+    margin = _row(md, "fusion_fixed_lag_filter", "| graph | epochs |")
+    assert int(margin[2]) > 20 and all(math.isfinite(float(c)) for c in margin[3:7])
+    # per-epoch latency of the online estimators
+    for name in ("fgo_fixed_lag", "fusion_fixed_lag", "ukf"):
+        lat = _row(md, name, "| method | latency p50 (ms) |")
+        assert 0.0 < float(lat[2]) < 60_000.0 and lat[-1] == "online"
+    # the lag sweep: at least four lags and the batch, finite errors and latencies
+    lag = _table(md, "| lag (s) |")
+    assert len(lag) >= 5 and lag[-1][0] == "batch (∞)"
+    assert all(math.isfinite(float(r[1])) and math.isfinite(float(r[2])) for r in lag)
+    assert all(math.isfinite(float(r[7])) for r in lag[:-1])
+    # the kernel ablation: every kernel, finite errors in every column
+    kern = _table(md, "| kernel |")
+    assert {r[0].split()[0] for r in kern} == {"none", "huber", "cauchy", "dcs"}
+    for r in kern:
+        for c in (r[1], r[3], r[4]):
+            mean, p95 = (float(x) for x in c.replace("(configured)", "").split(" / "))
+            assert 0.0 < mean <= p95 and math.isfinite(p95)
+    text = _stream(nb)
+    assert "re-solved from graph_inputs" in text and "re-solved with the matches held" in text
+    assert "fully observable" in text and "unobservable: translation_e" in text
+    m = json.loads((tmp_path / "runs" / "short_test" / "metrics.json").read_text())
+    assert m["complete"] and "ukf" in m["methods"]
+    assert not list(NB_DIR.glob("**/metrics.json"))
+    print(f"03_estimator_comparison: {seconds:.1f} s")

@@ -124,10 +124,10 @@ def test_main_job_on_the_built_in_scenario(tmp_path):
     assert m["fgo_fixed_lag"]["h_mean_m"] <= 1.15 * m["fgo_batch"]["h_mean_m"]
     nlos = json.loads((out / "metrics.json").read_text())["nlos"]
     assert nlos["precision"] >= 0.85 and nlos["recall"] >= 0.70
-    assert m["fgo_batch"]["h_mean_m"] < 0.7 * m["fgo_batch_raw"]["h_mean_m"]  # measured 0.57
-    assert m["wls_nc"]["h_mean_m"] < 0.75 * m["wls"]["h_mean_m"]  # measured 0.70
+    assert m["fgo_batch"]["h_mean_m"] < 0.6 * m["fgo_batch_raw"]["h_mean_m"]  # measured 0.41
+    assert m["wls_nc"]["h_mean_m"] <= 0.65 * m["wls"]["h_mean_m"]  # measured 0.53 (LiDAR + city model)
     assert m["wls_nc"]["availability"] >= m["wls"]["availability"] - 0.01
-    # issue 6: LiDAR odometry + city-model priors + ray-cast NLOS (measured 0.73 / 1.37 / 0.75 m)
+    # issue 6: LiDAR odometry + city-model priors + ray-cast NLOS (measured 0.75 / 1.36 / 0.79 m)
     assert m["fusion_batch"]["availability"] == 1.0
     assert m["fusion_batch"]["h_mean_m"] <= 1.0 and m["fusion_batch"]["h_p95_m"] <= 2.5
     assert m["fusion_fixed_lag"]["h_mean_m"] <= 1.3
@@ -137,8 +137,8 @@ def test_main_job_on_the_built_in_scenario(tmp_path):
     assert cm["recall"] >= 0.9 and cm["precision"] >= 0.6  # measured 0.99 / 0.72
     assert (out / "plots" / "city_model_priors.png").exists() and (out / "plots" / "city_model_nees.png").exists()
     nees = fu["matching"]["fusion_batch"]
-    assert 2.0 <= nees["nees_mean"] <= 4.0 and nees["inside_95_ellipsoid"] >= 0.85  # measured 3.16 (band 2.68-3.34), 93 %
-    # issue 7: the graph beats the reference UKF on the same stream (measured 0.72 vs 1.11 m)
+    assert 2.0 <= nees["nees_mean"] <= 4.0 and nees["inside_95_ellipsoid"] >= 0.85  # measured 3.23 (band 2.68-3.34), 92 %
+    # issue 7: the graph beats the reference UKF on the same stream (measured 0.75 vs 1.11 m)
     assert m["ukf"]["availability"] >= 0.95 and m["ukf"]["h_mean_m"] <= 2.0
     assert m["fusion_batch"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]
     assert m["fusion_fixed_lag"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]

@@ -58,9 +58,10 @@ def _fusion_section(fu: dict) -> list[str]:
     nl = fu.get("nlos_by_ray_casting")
     if nl:
         lines += ["", f"NLOS by ray casting against the city model (mode `{fu.get('city_model_nlos')}`), at the "
-                  "fusion estimate, side by side with the LiDAR detector on the same signals:", "",
+                  "fusion estimate, side by side with the perception detector (LiDAR walls, completed by the model "
+                  "when `perception.city_model_nlos`) on the same signals:", "",
                   "| detector | precision | recall | flagged | truly NLOS | signals |", "|---|---|---|---|---|---|"]
-        for name, m in (("city model", nl.get("city_model")), ("LiDAR", nl.get("lidar_same_signals"))):
+        for name, m in (("city model", nl.get("city_model")), ("perception (LiDAR + model)", nl.get("perception_same_signals"))):
             if m:
                 lines.append(f"| {name} | {_fmt('m', m['precision'])} | {_fmt('m', m['recall'])} | "
                              f"{m['n_flagged']} | {m['n_true']} | {m['n_evaluated']} |")
