@@ -18,6 +18,7 @@ from .citymodel.calibration import MatchCovarianceModel
 from .citymodel.scan_matching import MatchSettings
 from .estimators.settings import GraphSettings, PseudorangeMode, RobustSettings
 from .estimators.ukf import UkfSettings
+from .factors.imu import ImuNoise
 from .factors.robust import Kernel
 from .lidar.features import FeatureSettings
 from .lidar.odometry import OdometrySettings
@@ -153,6 +154,9 @@ class FusionSettings(_Model):
     city_model_nlos: CityNlos = CityNlos.ALL
     use_city_model_priors: bool = True
     batch_passes: int = Field(3, ge=1, le=20)
+    imu: bool = Field(False, description="preintegrated IMU (the bag's imu topic) between epochs "
+                      "instead of the constant-velocity model")
+    imu_noise: ImuNoise = ImuNoise()
     prior_robust: RobustSettings = RobustSettings(kernel=Kernel.HUBER, k=1.345)
     odometry: OdometrySettings = OdometrySettings()
     matching: MatchSettings = MatchSettings()

@@ -333,6 +333,7 @@ class RunPipeline:
         var = perc.extra_var_m2 if perc is not None else None
         systems = wls_sol.clock_systems
         self.fusion = {"frontend": fe, "priors": {}, "mode": mode.value, "odometry": fp}
+        imu = self._imu_stream(data) if f.imu else None
         forward = None
         # the online pass first: the batch starts its matching from it
         order = {Method.FUSION_FIXED_LAG: 0, Method.FUSION_BATCH: 1, Method.UKF: 2}
@@ -347,11 +348,12 @@ class RunPipeline:
                 if m == Method.FUSION_BATCH:
                     est, priors = solve_fusion_batch(gate, fe, g, frame, data.lever_arm_m, systems,
                                                      f.batch_passes, progress=lambda x: self.progress(m.value, x),
-                                                     initial=forward)
+                                                     initial=forward, imu=imu, imu_noise=f.imu_noise)
                     self.fusion["gate"] = gate
                 else:
                     est, priors = run_fusion_fixed_lag(gate, fe, g, frame, data.lever_arm_m, systems,
-                                                       progress=lambda x: self.progress(m.value, x))
+                                                       progress=lambda x: self.progress(m.value, x),
+                                                       imu=imu, imu_noise=f.imu_noise)
                     forward = est
                     self.fusion.setdefault("gate", gate)
             except SolverError as exc:
@@ -363,6 +365,20 @@ class RunPipeline:
             filt = results[m.value].filter_result
             if filt is not None:
                 results[filt.name] = filt
+
+    def _imu_stream(self, data: DatasetBundle):
+        """The bag's IMU in the body frame (GPS seconds) for the graph's preintegration."""
+        from .datasets.ros_messages import unix_ns_to_gps
+        from .datasets.rosbag_source import read_imu
+        from .factors.imu import ImuStream
+
+        topic = self.cfg.perception.imu_topic
+        if not topic or data.bag is None or _is_file_folder(Path(data.bag)):
+            raise PgnssError("fusion.imu is true but the LiDAR source has no IMU (a bag with "
+                             "perception.imu_topic is needed)")
+        series = read_imu(data.bag, topic)
+        R = data.R_body_imu if data.R_body_imu is not None else np.eye(3)
+        return ImuStream.from_series(series, R, unix_ns_to_gps)
 
     def _ukf(self, gate, fe, data: DatasetBundle, frame: EnuFrame, systems):
         """The reference UKF on the stream ``fusion_*`` sees, predicted with the IMU of the bag

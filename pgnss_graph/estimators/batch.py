@@ -48,7 +48,7 @@ def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
         if k == 0:
             graph.push_back(builder.prior_factors(0, guesses[0]))
         else:
-            graph.push_back(builder.motion_factors(k - 1, k, ep.t_s - epochs[k - 1].t_s))
+            graph.push_back(builder.motion_factors(k - 1, k, ep.t_s - epochs[k - 1].t_s, epochs[k - 1].t_s))
             values.insert(builder.motion_values(k - 1))
             if jumps[k]:
                 graph.push_back(builder.clock_anchor_factors(k, guesses[k]))
@@ -73,7 +73,7 @@ def _guess_from(g: StateGuess, est: TrajectoryEstimate, k: int) -> StateGuess:
 def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFrame,
                 lever_arm_m: np.ndarray, systems: list[str], method: str = "fgo_batch",
                 extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None,
-                initial: TrajectoryEstimate | None = None) -> TrajectoryEstimate:
+                initial: TrajectoryEstimate | None = None, imu=None, imu_noise=None) -> TrajectoryEstimate:
     """Solve the whole sequence at once.
 
     Raises
@@ -84,7 +84,7 @@ def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFram
     if not epochs:
         raise SolverError("no GNSS epochs to solve")
     t0 = time.perf_counter()
-    builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems)
+    builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems, imu, imu_noise)
     graph, values = build_batch_graph(epochs, builder, extra, initial)
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(settings.batch_max_iterations)

@@ -43,9 +43,9 @@ class FixedLagEstimator:
     """Streaming GNSS (+ other factors) estimator over a sliding window of ``settings.lag_s``."""
 
     def __init__(self, settings: GraphSettings, frame: EnuFrame, lever_arm_m: np.ndarray,
-                 systems: list[str]) -> None:
+                 systems: list[str], imu=None, imu_noise=None) -> None:
         self.s = settings
-        self.builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems)
+        self.builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems, imu, imu_noise)
         params = gtsam.ISAM2Params()
         thr = gtsam.ISAM2ThresholdMap()
         thr.insert(("x", np.full(6, 0.05)))
@@ -107,7 +107,7 @@ class FixedLagEstimator:
             guess, jump = self._guess(ep, dt)
             if pose_guess is not None:
                 guess.pose = pose_guess
-            graph.push_back(b.motion_factors(k - 1, k, dt))
+            graph.push_back(b.motion_factors(k - 1, k, dt, self._last_t))
             values.insert(b.motion_values(k - 1))
             if jump:
                 graph.push_back(b.clock_anchor_factors(k, guess))

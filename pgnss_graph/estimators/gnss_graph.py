@@ -51,8 +51,13 @@ class GnssGraphBuilder:
     """
 
     def __init__(self, settings: GraphSettings, frame: EnuFrame, lever_arm_m: np.ndarray,
-                 systems: list[str]) -> None:
+                 systems: list[str], imu=None, imu_noise=None) -> None:
         self.s = settings
+        # optional IMU (factors.imu.ImuStream): preintegrated between epochs it covers
+        self.imu = imu
+        self.imu_noise = imu_noise
+        self._imu_params = None
+        self._imu_bias_keys: set[int] = set()
         self.frame = frame
         self.T = ecef_T_enu(frame)
         self.lever = np.asarray(lever_arm_m, float)
@@ -99,10 +104,31 @@ class GnssGraphBuilder:
                                             self.lever, self.T, ep.t_s - prev[1], noise))
         return g
 
-    def motion_factors(self, i: int, j: int, dt_s: float) -> gtsam.NonlinearFactorGraph:
-        """Constant velocity and attitude random walk between states i and j (bias key B(i))."""
+    def motion_factors(self, i: int, j: int, dt_s: float, t_i_s: float | None = None) -> gtsam.NonlinearFactorGraph:
+        """Motion between states i and j (bias key B(i)): the preintegrated IMU where the builder
+        has an IMU covering [t_i, t_i + dt] (bias random walk from B(i-1) when that step had the
+        IMU too, else a prior), otherwise constant velocity and attitude random walk (its B(i)
+        pinned at zero: that factor has no sensor bias)."""
         s = self.s
         g = gtsam.NonlinearFactorGraph()
+        if self.imu is not None and t_i_s is not None:
+            from ..factors.imu import (ImuNoise, bias_between_factor, bias_prior_factor, imu_factor,
+                                       imu_params, preintegrate)
+
+            noise = self.imu_noise or ImuNoise()
+            if self.imu.covers(t_i_s, t_i_s + dt_s, noise.max_gap_s):
+                if self._imu_params is None:
+                    self._imu_params = imu_params(noise)
+                pim = preintegrate(self.imu, t_i_s, t_i_s + dt_s, self._imu_params)
+                g.add(imu_factor(K.X(i), K.V(i), K.X(j), K.V(j), K.B(i), pim))
+                if (i - 1) in self._imu_bias_keys:
+                    g.add(bias_between_factor(K.B(i - 1), K.B(i), dt_s, noise))
+                else:
+                    g.add(bias_prior_factor(K.B(i), noise))
+                self._imu_bias_keys.add(i)
+                if s.nonholonomic_sigma_m_s is not None:
+                    g.add(nonholonomic_factor(K.X(j), K.V(j), s.nonholonomic_sigma_m_s))
+                return g
         g.add(free_motion_factor(K.X(i), K.V(i), K.X(j), K.V(j), K.B(i), dt_s, s.accel_psd_m2_s3,
                                  s.rot_psd_rad2_s))
         g.add(zero_bias_prior(K.B(i)))

@@ -98,7 +98,8 @@ def _pose_of(est: TrajectoryEstimate, k: int) -> gtsam.Pose3:
 def solve_fusion_batch(gate: NlosGate, fe: LidarFrontEnd, settings: GraphSettings, frame: EnuFrame,
                        lever_arm_m: np.ndarray, systems: list[str], passes: int = 5,
                        method: str = "fusion_batch", progress=None,
-                       initial: TrajectoryEstimate | None = None) -> tuple[TrajectoryEstimate, dict[int, PriorMatch]]:
+                       initial: TrajectoryEstimate | None = None, imu=None, imu_noise=None
+                       ) -> tuple[TrajectoryEstimate, dict[int, PriorMatch]]:
     """Full-batch fusion; returns the estimate (with marginals if configured) and the final matches.
 
     ``initial``: the trajectory the first matching round starts from, normally the forward
@@ -111,7 +112,7 @@ def solve_fusion_batch(gate: NlosGate, fe: LidarFrontEnd, settings: GraphSetting
     priors: dict[int, PriorMatch] = {}
     if initial is None:
         initial, _ = run_fusion_fixed_lag(NlosGate(gate.base, gate.excess, gate.var, fe, frame, gate.mode),
-                                          fe, settings, frame, lever_arm_m, systems)
+                                          fe, settings, frame, lever_arm_m, systems, imu=imu, imu_noise=imu_noise)
     est = initial
     n = len(gate.base)
     for p in range(passes):
@@ -124,7 +125,8 @@ def solve_fusion_batch(gate: NlosGate, fe: LidarFrontEnd, settings: GraphSetting
             progress((p + 1) / (passes + 1))
         last = p == passes - 1
         est = solve_batch(gate.epochs_at(est.antenna_ecef_m), settings if last else quick, frame,
-                          lever_arm_m, systems, method, extra=_extra_factory(fe, priors), initial=est)
+                          lever_arm_m, systems, method, extra=_extra_factory(fe, priors), initial=est,
+                          imu=imu, imu_noise=imu_noise)
     est.runtime_s = time.perf_counter() - t0
     est.info["passes"] = passes
     est.info["n_priors"] = int(sum(pm.ok for pm in priors.values()))
@@ -133,14 +135,15 @@ def solve_fusion_batch(gate: NlosGate, fe: LidarFrontEnd, settings: GraphSetting
 
 def run_fusion_fixed_lag(gate: NlosGate, fe: LidarFrontEnd, settings: GraphSettings, frame: EnuFrame,
                          lever_arm_m: np.ndarray, systems: list[str], method: str = "fusion_fixed_lag",
-                         progress=None, search_m: float = 12.0, lost_after: int = 5) -> tuple[TrajectoryEstimate, dict[int, PriorMatch]]:
+                         progress=None, search_m: float = 12.0, lost_after: int = 5, imu=None,
+                         imu_noise=None) -> tuple[TrajectoryEstimate, dict[int, PriorMatch]]:
     """Online fusion through the fixed-lag smoother; the estimate carries its zero-delay output
     in ``info['filter']``. When no city-model prior was accepted in the last ``lost_after``
     epochs (start-up, or lost), matching searches a ``search_m`` radius around the prediction."""
     n = len(gate.base)
     if n == 0:
         raise SolverError("no GNSS epochs to solve")
-    est = FixedLagEstimator(settings, frame, lever_arm_m, systems)
+    est = FixedLagEstimator(settings, frame, lever_arm_m, systems, imu, imu_noise)
     builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems)
     T_ecef_enu = ecef_T_enu(frame)
     lever = np.asarray(lever_arm_m, float)
