@@ -154,6 +154,7 @@ class FusionSettings(_Model):
     city_model_nlos: CityNlos = CityNlos.ALL
     use_city_model_priors: bool = True
     batch_passes: int = Field(3, ge=1, le=20)
+    # opt-in: on the built-in canyon fusion_batch 0.75 -> 0.63 m, fusion_fixed_lag 0.79 -> 0.61 m
     imu: bool = Field(False, description="preintegrated IMU (the bag's imu topic) between epochs "
                       "instead of the constant-velocity model")
     imu_noise: ImuNoise = ImuNoise()

@@ -142,3 +142,19 @@ def test_main_job_on_the_built_in_scenario(tmp_path):
     assert m["ukf"]["availability"] >= 0.95 and m["ukf"]["h_mean_m"] <= 2.0
     assert m["fusion_batch"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]
     assert m["fusion_fixed_lag"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]
+
+
+@pytest.mark.slow
+def test_fusion_with_the_preintegrated_imu_on_the_short_drive(tmp_path):
+    """fusion.imu: the bag's IMU replaces the constant-velocity model in both fusion methods."""
+    from pgnss_graph.config import CONFIG_DIR, RunConfig
+    from pgnss_graph.pipeline import RunPipeline
+
+    cfg = RunConfig.model_validate({
+        "name": "short_imu", "dataset": {"kind": "simulated", "scenario": str(CONFIG_DIR / "short_test.yaml")},
+        "methods": ["wls", "fgo_batch", "fusion_fixed_lag", "fusion_batch"], "fusion": {"imu": True}})
+    res = RunPipeline(cfg, tmp_path / "run").run()
+    assert res.complete, res.errors
+    m = res.metrics["methods"]
+    assert m["fusion_fixed_lag"]["availability"] == 1.0 and m["fusion_fixed_lag"]["h_mean_m"] <= 1.3
+    assert m["fusion_batch"]["h_mean_m"] <= 1.3  # measured 0.94 (fixed-lag) on this drive

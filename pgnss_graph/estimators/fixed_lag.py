@@ -55,6 +55,10 @@ class FixedLagEstimator:
             thr.insert((ch, np.array([1e-9])))
         params.setRelinearizeThreshold(thr)
         params.relinearizeSkip = 1
+        if imu is not None:
+            # the preintegrated IMU is orders of magnitude stiffer than the start-up priors:
+            # QR keeps iSAM2's factorisation from declaring that system indeterminate
+            params.setFactorization("QR")
         self.smoother = gtsam.IncrementalFixedLagSmoother(settings.lag_s, params)
         self.k = -1
         self.last: EpochEstimate | None = None

@@ -4,7 +4,11 @@ The samples (body frame after the IMU extrinsic) between two state times are pre
 with ``PreintegratedImuMeasurements`` in the local ENU frame (gravity -z, 9.80665 m/s^2, the
 Earth rate neglected: 7.3e-5 rad/s, below an automotive gyro's bias); a sample's interval is
 clipped to the state interval, so the states need not sit on IMU time stamps. The bias is a
-random walk between consecutive epochs (``BetweenFactorConstantBias``).
+random walk between consecutive epochs (``BetweenFactorConstantBias``). The integration
+covariance is 1e-4 m^2/s (1 cm per sqrt(s)): it stands for the neglected Earth rate and the
+sample-and-hold integration, and keeps iSAM2's factorisation well conditioned next to the weak
+start-up priors (with 1e-8 the fixed-lag smoother stopped on an indeterminate system at epoch 2
+of the short drive; the batch, damped by LM, did not).
 """
 
 from __future__ import annotations
@@ -61,7 +65,7 @@ def imu_params(noise: ImuNoise) -> gtsam.PreintegrationParams:
     p = gtsam.PreintegrationParams.MakeSharedU(GRAVITY_M_S2)
     p.setAccelerometerCovariance(np.eye(3) * noise.accel_noise_m_s2_sqrt_hz ** 2)
     p.setGyroscopeCovariance(np.eye(3) * noise.gyro_noise_rad_s_sqrt_hz ** 2)
-    p.setIntegrationCovariance(np.eye(3) * 1e-8)
+    p.setIntegrationCovariance(np.eye(3) * 1e-4)
     return p
 
 
