@@ -55,10 +55,6 @@ def collect_matches(cfg: RunConfig, out_dir: str | Path, progress: Progress | No
     PgnssError
         the data set has no ground truth, or the fusion failed.
     """
-    from scipy.spatial.transform import Rotation
-
-    from .evaluation.fusion_metrics import match_errors, truth_body_enu
-
     methods = list(dict.fromkeys([Method.WLS, Method.FUSION_FIXED_LAG, method]))
     cfg = cfg.model_copy(update={"methods": methods})
     pipe = RunPipeline(cfg, out_dir, progress)
@@ -66,12 +62,10 @@ def collect_matches(cfg: RunConfig, out_dir: str | Path, progress: Progress | No
     data = getattr(pipe, "data", None)
     if data is None or data.truth is None:
         raise PgnssError(f"{cfg.run_name}: calibration needs ground truth (dataset.truth)")
-    if method.value not in pipe.results or not pipe.fusion:
+    # the run's own match errors against the truth (RunPipeline._fusion_outputs)
+    me = getattr(pipe, "match_errors", {}).get(method.value)
+    if method.value not in pipe.results or not pipe.fusion or me is None:
         raise PgnssError(f"{cfg.run_name}: {method.value} failed: {res.errors.get(method.value, 'no result')}")
-    r = pipe.results[method.value]
-    R = Rotation.from_quat(r.quat_xyzw).as_matrix()
-    truth = truth_body_enu(data.truth, r.t_s, pipe.frame, R, data.lever_arm_m)
-    me = match_errors(pipe.fusion["priors"][method.value], r.t_s, truth)
     u = me.usable
     out = {"err_enu_m": me.err_enu_m[u], "info_map": me.info_map[u], "t_s": me.t_s[u], "k": me.k[u]}
     np.savez(Path(out_dir) / "calibration_matches.npz", **out)

@@ -366,33 +366,36 @@ class RunPipeline:
             if filt is not None:
                 results[filt.name] = filt
 
+    def _imu_series(self, data: DatasetBundle):
+        """The bag's IMU (read once per run: perception, the UKF and the graph share it), or None."""
+        if not hasattr(self, "_imu"):
+            from .perception.run import read_imu_or_none
+
+            topic = self.cfg.perception.imu_topic
+            self._imu = (read_imu_or_none(data.bag, topic) if topic and data.bag is not None
+                         and not _is_file_folder(Path(data.bag)) else None)
+        return self._imu
+
     def _imu_stream(self, data: DatasetBundle):
         """The bag's IMU in the body frame (GPS seconds) for the graph's preintegration."""
         from .datasets.ros_messages import unix_ns_to_gps
-        from .datasets.rosbag_source import read_imu
         from .factors.imu import ImuStream
 
-        topic = self.cfg.perception.imu_topic
-        if not topic or data.bag is None or _is_file_folder(Path(data.bag)):
+        series = self._imu_series(data)
+        if series is None:
             raise PgnssError("fusion.imu is true but the LiDAR source has no IMU (a bag with "
                              "perception.imu_topic is needed)")
-        series = read_imu(data.bag, topic)
         R = data.R_body_imu if data.R_body_imu is not None else np.eye(3)
         return ImuStream.from_series(series, R, unix_ns_to_gps)
 
     def _ukf(self, gate, fe, data: DatasetBundle, frame: EnuFrame, systems):
         """The reference UKF on the stream ``fusion_*`` sees, predicted with the IMU of the bag
         (constant velocity when the LiDAR source has no IMU)."""
-        from .datasets.rosbag_source import read_imu
         from .estimators.ukf import run_ukf
 
-        imu = None
-        topic = self.cfg.perception.imu_topic
-        if topic and data.bag is not None and not _is_file_folder(Path(data.bag)):
-            try:
-                imu = read_imu(data.bag, topic)
-            except (PgnssError, ValueError, KeyError) as exc:
-                log.warning("ukf: no IMU (%s); constant-velocity prediction", exc)
+        imu = self._imu_series(data)
+        if imu is None:
+            log.warning("ukf: no IMU; constant-velocity prediction")
         fe.matches = {}  # the UKF's own matches (the dict is shared by the methods)
         R_bi = data.R_body_imu if data.R_body_imu is not None else np.eye(3)
         est = run_ukf(gate, fe, imu, self.cfg.ukf, frame, data.lever_arm_m, systems, R_body_imu=R_bi,
@@ -464,7 +467,8 @@ class RunPipeline:
                         data.footprints if p.use_city_model else [], p.default_height_m, nl,
                         p.cn0_deficit_db, g.elev_mask_deg, p.lidar_topic, p.imu_topic,
                         progress=lambda f: self.progress("perception", f),
-                        city_model_nlos=p.city_model_nlos and p.use_city_model)
+                        city_model_nlos=p.city_model_nlos and p.use_city_model,
+                        imu=self._imu_series(data) if p.imu_topic else None)
         self.perception = perc
         if Method.WLS_NC in self.cfg.methods:
             t0 = time.perf_counter()
@@ -621,6 +625,7 @@ class RunPipeline:
                         errs[name] = me
                         ent.update(match_summary(me))
                     block["matching"][name] = ent
+                self.match_errors = errs  # per method, for calibration and notebooks
                 if self.cfg.plots:
                     plots += self._fusion_plots(data, fu, body, ref_name, frame, errs)
         gate = fu.get("gate")

@@ -10,6 +10,8 @@ perception front end (walls detected in LiDAR scans): one implementation of the 
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from .mesh import Walls
@@ -51,14 +53,16 @@ def specular_reflections(a_enu: np.ndarray, s_enu: np.ndarray, walls: Walls, max
     return si[inside], wk[inside], p[inside], 2.0 * al[inside] * cc[inside]
 
 
-def validated_reflection_excess(a_enu: np.ndarray, s_enu: np.ndarray, walls: Walls, scene,
-                                max_dist: float) -> np.ndarray:
-    """(n,) shortest excess path (m) of a single-bounce reflection whose two legs are free in
-    ``scene`` (a :class:`~pgnss_graph.citymodel.mesh.RayScene` of the same model as ``walls``);
-    inf where no wall gives one.
+def shortest_free_reflection(a_enu: np.ndarray, s_enu: np.ndarray, walls: Walls, max_dist: float,
+                             free: Callable[[np.ndarray, np.ndarray, np.ndarray | float], np.ndarray]
+                             ) -> np.ndarray:
+    """(n,) shortest excess path (m) of a single-bounce reflection on ``walls`` whose two legs are
+    free; inf where no wall gives one.
 
-    The legs are checked as the simulator checks them: from just off the reflection point
-    towards the satellite (unbounded) and back to the antenna (up to 0.1 m short of it).
+    ``free(origins (k, 3), unit directions (k, 3), t_far)`` says which rays reach ``t_far`` (m)
+    unobstructed: the simulator's true world at the epoch's time, or a city model's ray scene.
+    The legs start just off the reflection point: towards the satellite (unbounded) and back to
+    the antenna (up to 0.1 m short of it).
     """
     s = np.asarray(s_enu, float).reshape(-1, 3)
     best = np.full(len(s), np.inf)
@@ -71,8 +75,8 @@ def validated_reflection_excess(a_enu: np.ndarray, s_enu: np.ndarray, walls: Wal
     to_a = a[None, :] - p
     d_a = np.linalg.norm(to_a, axis=1)
     to_a /= d_a[:, None]
-    start = p + 0.05 * to_a
-    ok = ~scene.blocked(start, s[si])
-    ok &= ~scene.blocked(start, to_a, d_a - 0.1)
+    start = p + 0.05 * to_a  # leg origins just off the wall
+    ok = free(start, s[si], np.inf)
+    ok &= free(start, to_a, d_a - 0.1)
     np.minimum.at(best, si[ok], exc[ok])
     return best

@@ -74,7 +74,7 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
              lidar_topic: str = "/lidar/points", imu_topic: str | None = "/imu/data",
              fov_top_deg: float = 10.0, max_frame_offset_s: float = 0.06,
              seg_cfg: SegmentationConfig | None = None, surf_cfg: SurfaceConfig | None = None,
-             progress=None, city_model_nlos: bool = False) -> PerceptionResult:
+             progress=None, city_model_nlos: bool = False, imu=None) -> PerceptionResult:
     """Run the perception front end over a data set.
 
     Parameters
@@ -86,6 +86,8 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
     footprints : city model in ENU for the height extension (may be empty)
     cn0_deficit_db : geometric NLOS flags are confirmed by a C/N0 this far below the receiver's
         LOS level at that elevation (None: geometry only)
+    imu : the bag's :class:`~pgnss_graph.datasets.rosbag_source.ImuSeries` when the caller has
+        read it already (else read from ``imu_topic``)
     city_model_nlos : also use ``footprints`` where the LiDAR cannot see: a signal whose line of
         sight the model blocks is a geometric NLOS candidate even without a detected wall
         (buildings beyond the LiDAR's range or hidden behind others), and an NLOS signal
@@ -99,11 +101,10 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
     city = None
     if city_model_nlos and footprints:
         from ..citymodel.mesh import extrude
-        from ..citymodel.reflection import validated_reflection_excess
         from ..citymodel.visibility import CityVisibility
 
         vis = CityVisibility(list(footprints))
-        city = (vis, extrude(list(footprints))[1], validated_reflection_excess)
+        city = (vis, extrude(list(footprints))[1])
     n = co.pr_m.size
     action = np.full(n, LOS, dtype="<U12")
     nlos = np.zeros(n, bool)
@@ -111,7 +112,9 @@ def perceive(bag: Path, co: CodeObservables, pose_t_s: np.ndarray, R_enu_body: n
     var = np.zeros(n)
     evaluated = np.zeros(n, bool)
     tags = gps_seconds(co.epoch_week, co.epoch_tow_s)
-    att = _imu_attitude(bag, imu_topic, pose_t_s) if imu_topic else None
+    if imu is None and imu_topic:
+        imu = read_imu_or_none(bag, imu_topic)
+    att = _imu_attitude(imu, pose_t_s) if imu is not None else None
     # C/N0 LOS envelope from the receiver's own data at the first-pass positions.
     env = None
     if cn0_deficit_db is not None:
@@ -177,14 +180,17 @@ def _with_city_model(dec, city, ant_enu: np.ndarray, s: np.ndarray, cfg: NlosCon
     """LiDAR decision completed by the city model (see ``perceive``'s ``city_model_nlos``)."""
     import dataclasses
 
-    vis, walls, excess_of = city
+    from ..citymodel.reflection import shortest_free_reflection
+
+    vis, walls = city
     blocked = vis.blocked(ant_enu, s)
     nlos = dec.nlos | blocked
     need = nlos & (dec.action != CORRECTED)
     if not np.any(need):
         return dataclasses.replace(dec, nlos=nlos)
     action, exc, var = dec.action.copy(), dec.excess_m.copy(), dec.extra_var_m2.copy()
-    e = excess_of(ant_enu, s[need], walls, vis.scene, cfg.max_reflection_distance_m)
+    e = shortest_free_reflection(ant_enu, s[need], walls, cfg.max_reflection_distance_m,
+                                 lambda o, d, t_far: ~vis.scene.blocked(o, d, t_far))
     idx = np.nonzero(need)[0]
     has = np.isfinite(e)
     action[idx[has]], exc[idx[has]], var[idx[has]] = CORRECTED, e[has], cfg.correction_sigma_m ** 2
@@ -197,15 +203,20 @@ def _with_city_model(dec, city, ant_enu: np.ndarray, s: np.ndarray, cfg: NlosCon
     return dataclasses.replace(dec, nlos=nlos, action=action, excess_m=exc, extra_var_m2=var)
 
 
-def _imu_attitude(bag: Path, topic: str, t_s: np.ndarray) -> np.ndarray | None:
-    """IMU orientation (ENU <- body) at the pose times, or None when the bag has none."""
+def read_imu_or_none(bag: Path, topic: str):
+    """The bag's IMU series, or None (logged) when it has none: attitude then comes from the
+    pose estimate, motion from the motion model."""
+    try:
+        return read_imu(bag, topic)
+    except Exception as exc:  # no IMU topic, or not a bag (a KITTI/PCD folder)
+        log.info("no IMU in %s (%s)", bag, exc)
+        return None
+
+
+def _imu_attitude(imu, t_s: np.ndarray) -> np.ndarray | None:
+    """IMU orientation (ENU <- body) at the pose times, or None when the series has none."""
     from scipy.spatial.transform import Rotation
 
-    try:
-        imu = read_imu(bag, topic)
-    except Exception as exc:  # no IMU topic: attitude from the pose estimate
-        log.info("perception: no IMU orientation (%s); using the pose estimate's attitude", exc)
-        return None
     ok = np.isfinite(imu.quat_xyzw).all(axis=1)
     if ok.sum() < 2:
         return None

@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 
 from ..citymodel.mesh import RayScene, Walls
-from ..citymodel.reflection import specular_reflections
+from ..citymodel.reflection import shortest_free_reflection
 from ..frames import EnuFrame, azimuth_elevation, ecef_to_geodetic
 from ..gnss.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
 from ..gnss.constants import C_M_S, F_L1_HZ, FREQ_HZ
@@ -204,15 +204,9 @@ def simulate_receiver(nav: NavData, sats: np.ndarray, errors: SatelliteErrors, c
             if env.foliage is not None and env.foliage.mesh.n_triangles:
                 leafy[vi] = env.foliage.blocked(origins, s_enu[vi])
             if env.walls is not None and len(env.walls):
-                si, _, p, exc = specular_reflections(a_enu, s_enu[vi], env.walls, cfg.max_reflection_distance_m)
-                if si.size:
-                    to_a = a_enu[None, :] - p
-                    d_a = np.linalg.norm(to_a, axis=1)
-                    to_a /= d_a[:, None]
-                    start = p + 0.05 * to_a  # leg origins just off the wall
-                    ok = _free(env, start, s_enu[vi][si], np.inf, tk)
-                    ok &= _free(env, start, to_a, d_a - 0.1, tk)
-                    np.minimum.at(refl_excess, vi[si[ok]], exc[ok])
+                refl_excess[vi] = shortest_free_reflection(
+                    a_enu, s_enu[vi], env.walls, cfg.max_reflection_distance_m,
+                    lambda o, d, t_far: _free(env, o, d, t_far, tk))
         # Persistent propensity (AR(1), 20 s) decides which blocked-unreflected signals stay.
         prop = np.clip(rho_decay * prop + (1 - rho_decay) * rng.uniform(0, 1, n_sat), 0, 1)
         has_refl = np.isfinite(refl_excess)
