@@ -13,7 +13,6 @@ Usage:  .venv/bin/python benchmarks/bench_lidar.py [--data SIMULATED_DIR] [--fra
 from __future__ import annotations
 
 import argparse
-import tempfile
 import time
 from pathlib import Path
 
@@ -39,14 +38,9 @@ def main() -> None:
     from pgnss_graph.fusion.frontend import LidarFrontEnd, prepare_scans
     from pgnss_graph.lidar.odometry import run_kiss_icp
 
-    if a.data:
-        d = Path(a.data)
-    else:
-        from pgnss_graph.sim.scenario import CONFIG_DIR, load_scenario
-        from pgnss_graph.sim.simulate import simulate
+    from _data import short_dataset
 
-        d = Path(tempfile.mkdtemp()) / "short"
-        simulate(load_scenario(CONFIG_DIR / "short_test.yaml"), d)
+    d = short_dataset(a.data)
     frames = []
     for fr in iter_pointclouds(d / "sensors"):
         frames.append(fr)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
@@ -31,14 +30,9 @@ def main() -> None:
                                                       ground_mask)
     from pgnss_graph.perception.surfaces import SurfaceConfig, walls_in_cluster
 
-    if a.data:
-        d = Path(a.data)
-    else:
-        from pgnss_graph.sim.scenario import CONFIG_DIR, load_scenario
-        from pgnss_graph.sim.simulate import simulate
+    from _data import short_dataset
 
-        d = Path(tempfile.mkdtemp()) / "short"
-        simulate(load_scenario(CONFIG_DIR / "short_test.yaml"), d)
+    d = short_dataset(a.data)
     frames = []
     for k, fr in enumerate(iter_pointclouds(d / "sensors")):
         if k % 3 == 0:

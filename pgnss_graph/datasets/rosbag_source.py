@@ -51,15 +51,21 @@ def _open(path: Path):
     return reader
 
 
+def _connections(reader, p: Path, topic: str) -> list:
+    """The bag's connections on ``topic``; a clear error listing its topics when there are none."""
+    conns = [c for c in reader.connections if c.topic == topic]
+    if not conns:
+        topics = sorted({c.topic for c in reader.connections})
+        raise InputFileError(p, f"no topic {topic!r} in the bag (it has: {', '.join(topics)})")
+    return conns
+
+
 def iter_pointclouds(path: str | Path, topic: str = "/lidar/points") -> Iterator[PointCloudFrame]:
     """Yield the frames of a PointCloud2 topic in time order."""
     p = Path(path)
     reader = _open(p)
     try:
-        conns = [c for c in reader.connections if c.topic == topic]
-        if not conns:
-            topics = sorted({c.topic for c in reader.connections})
-            raise InputFileError(p, f"no topic {topic!r} in the bag (it has: {', '.join(topics)})")
+        conns = _connections(reader, p, topic)
         for n, (conn, stamp, raw) in enumerate(reader.messages(connections=conns)):
             msg = reader.deserialize(raw, conn.msgtype)
             fields = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
@@ -99,10 +105,7 @@ def read_imu(path: str | Path, topic: str = "/imu/data") -> ImuSeries:
     p = Path(path)
     reader = _open(p)
     try:
-        conns = [c for c in reader.connections if c.topic == topic]
-        if not conns:
-            topics = sorted({c.topic for c in reader.connections})
-            raise InputFileError(p, f"no topic {topic!r} in the bag (it has: {', '.join(topics)})")
+        conns = _connections(reader, p, topic)
         st, q, w, a = [], [], [], []
         for conn, stamp, raw in reader.messages(connections=conns):
             m = reader.deserialize(raw, conn.msgtype)

@@ -27,6 +27,20 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: str | Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _footprints(ax, footprints_xy: list[np.ndarray] | None) -> None:
+    """Building footprints ((k, 2) ENU polygons) as grey fills."""
+    for xy in footprints_xy or []:
+        ring = np.vstack([xy, xy[:1]])
+        ax.fill(ring[:, 0], ring[:, 1], color="#dddddd", ec="#999999", lw=0.5)
+
+
 def error_over_time(errors: dict[str, MatchedErrors], path: str | Path, title: str = "") -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(10, 4))
@@ -40,10 +54,7 @@ def error_over_time(errors: dict[str, MatchedErrors], path: str | Path, title: s
     ax.grid(alpha=0.3)
     ax.legend(ncol=4, fontsize=8)
     ax.set_title(title or "Horizontal error over time")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, path)
 
 
 def error_cdf(errors: dict[str, MatchedErrors], path: str | Path, title: str = "") -> Path:
@@ -63,10 +74,7 @@ def error_cdf(errors: dict[str, MatchedErrors], path: str | Path, title: str = "
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     ax.set_title(title or "Horizontal error CDF")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, path)
 
 
 def trajectories_over_map(tracks_enu: dict[str, np.ndarray], path: str | Path,
@@ -75,9 +83,7 @@ def trajectories_over_map(tracks_enu: dict[str, np.ndarray], path: str | Path,
     """Tracks (name -> (n, 3) ENU) over building footprints ((k, 2) polygons, ENU)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 8))
-    for xy in footprints_xy or []:
-        ring = np.vstack([xy, xy[:1]])
-        ax.fill(ring[:, 0], ring[:, 1], color="#dddddd", ec="#999999", lw=0.5)
+    _footprints(ax, footprints_xy)
     if truth_enu is not None:
         ax.plot(truth_enu[:, 0], truth_enu[:, 1], "k-", lw=2.0, label="truth", alpha=0.6)
     for name, p in tracks_enu.items():
@@ -94,10 +100,7 @@ def trajectories_over_map(tracks_enu: dict[str, np.ndarray], path: str | Path,
     ax.set_ylabel("north (m)")
     ax.legend(fontsize=8)
     ax.set_title(title or "Trajectories")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, path)
 
 
 ACTION_STYLE = {"los": ("#2ca02c", "o", "LOS"), "corrected": ("#ff7f0e", "s", "NLOS corrected"),
@@ -137,10 +140,7 @@ def skyplot(view, path: str | Path, title: str = "", truth_nlos: np.ndarray | No
     if seen:
         ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.12), fontsize=8)
     ax.set_title(title or "Skyplot with top edges of buildings", pad=18)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, path)
 
 
 def _ellipse_xy(cov2: np.ndarray, scale: float, n: int = 48) -> np.ndarray:
@@ -169,9 +169,7 @@ def priors_over_map(prior_p_enu_m: np.ndarray, prior_cov_enu_m2: np.ndarray, pat
     else:
         c = np.zeros(2)
     for ax, mag, zoom in ((axes[0], 10.0, False), (axes[1], 1.0, True)):
-        for xy in footprints_xy or []:
-            ring = np.vstack([xy, xy[:1]])
-            ax.fill(ring[:, 0], ring[:, 1], color="#dddddd", ec="#999999", lw=0.5)
+        _footprints(ax, footprints_xy)
         if truth_enu is not None:
             ax.plot(truth_enu[:, 0], truth_enu[:, 1], "k-", lw=1.5, alpha=0.6, label="truth")
         if track_enu is not None:
@@ -197,10 +195,7 @@ def priors_over_map(prior_p_enu_m: np.ndarray, prior_cov_enu_m2: np.ndarray, pat
         ax.set_xlabel("east (m)")
         ax.set_ylabel("north (m)")
         ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, path)
 
 
 def nees_over_time(t_s: np.ndarray, nees: np.ndarray, path: str | Path, dof: int = 3,
@@ -234,7 +229,4 @@ def nees_over_time(t_s: np.ndarray, nees: np.ndarray, path: str | Path, dof: int
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, ncol=3)
     ax.set_title(title or "City-model match NEES")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, path)
