@@ -14,15 +14,15 @@ from ..factors import keys as K
 from ..frames import EnuFrame
 from ..gnss.epochs import GnssEpoch
 from .gnss_graph import GnssGraphBuilder, StateGuess, clock_jumps, initial_guesses
-from .result import TrajectoryEstimate
-from .settings import GraphSettings
+from ..trajectory import Trajectory
+from .settings import GraphSettings, PseudorangeMode
 
 log = logging.getLogger("pgnss_graph.batch")
 
 
 def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
                       extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None,
-                      initial: TrajectoryEstimate | None = None
+                      initial: Trajectory | None = None
                       ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
     """The whole problem: all states, measurement, motion and prior factors, initial values.
 
@@ -33,7 +33,7 @@ def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
     heading) that the LiDAR factors then hold.
     """
     guesses = initial_guesses(epochs, builder)
-    if initial is not None and len(initial.t_s) == len(epochs):
+    if initial is not None and len(initial) == len(epochs):
         guesses = [_guess_from(g, initial, k) for k, g in enumerate(guesses)]
     jumps = clock_jumps(epochs, builder.systems, builder.s.clock_jump_threshold_s)
     graph = gtsam.NonlinearFactorGraph()
@@ -61,19 +61,30 @@ def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
     return graph, values
 
 
-def _guess_from(g: StateGuess, est: TrajectoryEstimate, k: int) -> StateGuess:
+def _guess_from(g: StateGuess, est: Trajectory, k: int) -> StateGuess:
     if not est.available[k] or not np.isfinite(est.quat_xyzw[k]).all():
         return g
     q = est.quat_xyzw[k]
-    pose = gtsam.Pose3(gtsam.Rot3.Quaternion(q[3], q[0], q[1], q[2]), gtsam.Point3(*est.pos_enu_m[k]))
+    pose = gtsam.Pose3(gtsam.Rot3.Quaternion(q[3], q[0], q[1], q[2]), gtsam.Point3(*est.body_enu_m[k]))
     vel = est.vel_enu_m_s[k] if np.isfinite(est.vel_enu_m_s[k]).all() else g.vel_enu
     return StateGuess(pose, np.array(vel, float), g.clocks_s, g.drift_s_s)
+
+
+def true_times(epochs: list[GnssEpoch], clocks: dict[str, np.ndarray], settings: GraphSettings) -> np.ndarray:
+    """(n,) GPS time of each state: with undifferenced pseudoranges the state's time is the
+    receiver's, so true time = nominal tag - receiver clock; with single differences the clocks
+    are differences, and the nominal time stands."""
+    t = np.array([e.t_s for e in epochs], float)
+    if settings.pseudorange_mode == PseudorangeMode.UNDIFFERENCED and clocks:
+        c = next(iter(clocks.values()))
+        t = t - np.where(np.isfinite(c), c, 0.0)
+    return t
 
 
 def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFrame,
                 lever_arm_m: np.ndarray, systems: list[str], method: str = "fgo_batch",
                 extra: Callable[[int], gtsam.NonlinearFactorGraph] | None = None,
-                initial: TrajectoryEstimate | None = None, imu=None, imu_noise=None) -> TrajectoryEstimate:
+                initial: Trajectory | None = None, imu=None, imu_noise=None) -> Trajectory:
     """Solve the whole sequence at once.
 
     Raises
@@ -113,8 +124,9 @@ def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFram
                 cov[k] = r @ c[3:, 3:] @ r.T
         except RuntimeError as exc:
             log.warning("marginal covariances unavailable: %s", exc)
-    est = TrajectoryEstimate.from_poses(np.array([e.t_s for e in epochs]), poses, vels, clocks, frame,
-                                        lever_arm_m, cov, method=method)
+    est = Trajectory.from_poses(true_times(epochs, clocks, settings), poses, vels, clocks, frame,
+                                lever_arm_m, cov, method=method)
+    est.n_sat = np.array([e.n for e in epochs], int)
     est.runtime_s = time.perf_counter() - t0
     est.info = {"iterations": opt.iterations(), "final_error": float(err), "n_factors": graph.size(),
                 "n_variables": result.size()}

@@ -24,12 +24,16 @@ from ..factors import keys as K
 from ..frames import EnuFrame
 from ..gnss.epochs import GnssEpoch
 from .gnss_graph import GnssGraphBuilder, StateGuess, initial_guesses
-from .result import TrajectoryEstimate
+from ..trajectory import Trajectory
+from .batch import true_times
 from .settings import GraphSettings
 
 
 @dataclass
 class EpochEstimate:
+    """State k at time t_s; ``cov_antenna_enu_m2``: (3, 3) antenna position covariance (ENU) of
+    the zero-delay output, when computed."""
+
     k: int
     t_s: float
     pose: gtsam.Pose3
@@ -37,14 +41,16 @@ class EpochEstimate:
     clocks_s: dict[str, float]
     drift_s_s: float
     latency_s: float
+    cov_antenna_enu_m2: np.ndarray | None = None
 
 
 class FixedLagEstimator:
     """Streaming GNSS (+ other factors) estimator over a sliding window of ``settings.lag_s``."""
 
     def __init__(self, settings: GraphSettings, frame: EnuFrame, lever_arm_m: np.ndarray,
-                 systems: list[str], imu=None, imu_noise=None) -> None:
+                 systems: list[str], imu=None, imu_noise=None, covariance: bool = False) -> None:
         self.s = settings
+        self.covariance = covariance
         self.builder = GnssGraphBuilder(settings, frame, lever_arm_m, systems, imu, imu_noise)
         params = gtsam.ISAM2Params()
         thr = gtsam.ISAM2ThresholdMap()
@@ -67,6 +73,7 @@ class FixedLagEstimator:
         self.history: list[EpochEstimate] = []  # the estimate of each epoch right after it came
         self.smoothed: dict[int, EpochEstimate] = {}  # ... and once it left the window (lag_s later)
         self._window: list[tuple[int, float]] = []
+        self.left: list[EpochEstimate] = []  # states that left the window at the last update
 
     def predict_pose(self, dt_s: float) -> gtsam.Pose3 | None:
         """Constant-velocity prediction of the pose ``dt_s`` after the last epoch (None before the first)."""
@@ -103,6 +110,8 @@ class FixedLagEstimator:
         jump = False
         if k == 0:
             guess = initial_guesses([ep], b)[0]
+            if pose_guess is not None:
+                guess.pose = pose_guess
             graph.push_back(b.prior_factors(0, guess))
         else:
             dt = ep.t_s - self._last_t
@@ -142,12 +151,22 @@ class FixedLagEstimator:
         drift = self.last.drift_s_s if self.last is not None else guess.drift_s_s
         if k > 0 and not jump and est.exists(K.C(b.systems[0], k - 1)):
             drift = (clocks[b.systems[0]] - est.atDouble(K.C(b.systems[0], k - 1))) / (ep.t_s - self._last_t)
+        cov = None
+        if self.covariance:
+            try:
+                c6 = self.smoother.marginalCovariance(K.X(k))  # tangent [rot, trans(body)]
+                R = pose.rotation().matrix()
+                J = R @ np.hstack([-_skew(b.lever), np.eye(3)])
+                cov = J @ c6 @ J.T
+            except RuntimeError:
+                cov = None
         out = EpochEstimate(k, ep.t_s, pose, np.asarray(est.atPoint3(K.V(k))), clocks, float(drift),
-                            time.perf_counter() - t0)
+                            time.perf_counter() - t0, cov)
         self._clock_chain = (self._clock_chain + [(k, ep.t_s, dict(clocks))])[-2:]
         # Keep the newest estimate of every state still in the window: when a state leaves
         # it, what remains is its fixed-lag smoothed estimate.
         self._window.append((k, ep.t_s))
+        self.left = [self.smoothed[j] for j, _ in self._window if not est.exists(K.X(j)) and j in self.smoothed]
         self._window = [(j, t) for j, t in self._window if est.exists(K.X(j))]
         for j, t in self._window:
             self.smoothed[j] = EpochEstimate(j, t, est.atPose3(K.X(j)), np.asarray(est.atPoint3(K.V(j))),
@@ -159,22 +178,27 @@ class FixedLagEstimator:
         return out
 
     def trajectory(self, frame: EnuFrame, lever_arm_m: np.ndarray, method: str = "fgo_fixed_lag",
-                   smoothed: bool = True) -> TrajectoryEstimate:
+                   smoothed: bool = True) -> Trajectory:
         """Estimates so far: fixed-lag smoothed (each state as it left the window, or the latest
         for those still in it) or, with ``smoothed=False``, each as output right after its epoch
         (zero delay). Latencies are the per-epoch processing times either way."""
         h = [self.smoothed.get(e.k, e) for e in self.history] if smoothed else self.history
-        est = TrajectoryEstimate.from_poses(
-            np.array([e.t_s for e in h]), [e.pose for e in h], np.array([e.vel_enu for e in h]),
-            {s: np.array([e.clocks_s[s] for e in h]) for s in self.builder.systems}, frame, lever_arm_m,
-            latency=np.array([e.latency_s for e in self.history]), method=method)
+        clocks = {s: np.array([e.clocks_s[s] for e in h]) for s in self.builder.systems}
+        t = true_times(h, clocks, self.s)
+        est = Trajectory.from_poses(t, [e.pose for e in h], np.array([e.vel_enu for e in h]), clocks, frame,
+                                    lever_arm_m, latency=np.array([e.latency_s for e in self.history]),
+                                    method=method)
         est.runtime_s = float(np.sum(est.latency_s))
         return est
 
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def run_fixed_lag(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFrame,
                   lever_arm_m: np.ndarray, systems: list[str], method: str = "fgo_fixed_lag",
-                  extra=None, progress=None) -> TrajectoryEstimate:
+                  extra=None, progress=None) -> Trajectory:
     """Replay epochs through a :class:`FixedLagEstimator` (``extra(k)``: more factors for epoch k)."""
     if not epochs:
         raise SolverError("no GNSS epochs to solve")

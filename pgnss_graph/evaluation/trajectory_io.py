@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,29 +27,7 @@ from ..errors import InputFileError
 from ..frames import EnuFrame, geodetic_to_ecef
 from ..gnss.constants import SECONDS_PER_WEEK
 from ..gnss.time import civil_to_gps
-
-
-@dataclass
-class Trajectory:
-    """Positions over time.
-
-    Attributes
-    ----------
-    t_gps_s : (n,) continuous GPS seconds; for a static point, an empty array
-    pos_ecef_m : (n, 3) antenna positions, NaN rows where no solution; (1, 3) for a static point
-    available : (n,) bool
-    static : True for a single fixed point valid at all times
-    """
-
-    t_gps_s: np.ndarray
-    pos_ecef_m: np.ndarray
-    available: np.ndarray
-    static: bool = False
-    source: str = ""
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.t_gps_s.size)
+from ..trajectory import Trajectory
 
 
 def static_point(text: str, source: str = "") -> Trajectory:

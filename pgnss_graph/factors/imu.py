@@ -13,11 +13,11 @@ of the short drive; the batch, damped by LM, did not).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import gtsam
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+from ..sensors.imu import ImuStream
 
 GRAVITY_M_S2 = 9.80665
 
@@ -33,32 +33,6 @@ class ImuNoise(BaseModel):
     init_accel_bias_sigma_m_s2: float = Field(0.05, gt=0)
     init_gyro_bias_sigma_rad_s: float = Field(2.0e-3, gt=0)
     max_gap_s: float = Field(0.1, gt=0, description="longest sample gap preintegrated over")
-
-
-@dataclass
-class ImuStream:
-    """Time-ordered IMU samples: t_s (n,) GPS seconds; acc_m_s2, gyro_rad_s (n, 3) body frame."""
-
-    t_s: np.ndarray
-    acc_m_s2: np.ndarray
-    gyro_rad_s: np.ndarray
-
-    @classmethod
-    def from_series(cls, imu, R_body_imu: np.ndarray, to_gps_s) -> "ImuStream":
-        """From an :class:`~pgnss_graph.datasets.rosbag_source.ImuSeries` (IMU frame, UTC ns)."""
-        t = np.array([to_gps_s(int(s)) for s in imu.stamp_ns], float)
-        R = np.asarray(R_body_imu, float)
-        ok = np.isfinite(imu.acc_m_s2).all(axis=1) & np.isfinite(imu.gyro_rad_s).all(axis=1)
-        o = np.argsort(t[ok], kind="stable")
-        return cls(t[ok][o], (imu.acc_m_s2[ok] @ R.T)[o], (imu.gyro_rad_s[ok] @ R.T)[o])
-
-    def covers(self, t0_s: float, t1_s: float, max_gap_s: float) -> bool:
-        """Samples span [t0, t1] with no gap longer than ``max_gap_s``."""
-        if self.t_s.size < 2 or self.t_s[0] > t0_s or self.t_s[-1] < t1_s:
-            return False
-        i0 = max(int(np.searchsorted(self.t_s, t0_s, "right")) - 1, 0)
-        i1 = int(np.searchsorted(self.t_s, t1_s, "left"))
-        return bool(np.all(np.diff(self.t_s[i0:i1 + 1]) <= max_gap_s))
 
 
 def imu_params(noise: ImuNoise) -> gtsam.PreintegrationParams:

@@ -59,10 +59,14 @@ def base_corrections(base: CodeObservables, base_pos_ecef_m: np.ndarray, cfg: Sp
 
 
 def record_corrections(rover: CodeObservables, base: CodeObservables, base_pos_ecef_m: np.ndarray,
-                       cfg: SppConfig, max_age_s: float = 30.0
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       cfg: SppConfig, max_age_s: float = 30.0, causal: bool = False,
+                       tolerance_s: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Base correction for every rover record (the base record of the same satellite at the base
     epoch nearest in time, within ``max_age_s``).
+
+    ``causal``: the latest base epoch stamped at or before the rover epoch (``tolerance_s`` later
+    at most, for receivers whose tags carry their clock offset), as a live system has it; the
+    corrections of a real-time link are used that way.
 
     Returns
     -------
@@ -78,10 +82,16 @@ def record_corrections(rover: CodeObservables, base: CodeObservables, base_pos_e
     corr_b, var_b, _ = base_corrections(base, base_pos_ecef_m, cfg)
     t_r = gps_seconds(rover.epoch_week, rover.epoch_tow_s)
     t_b = gps_seconds(base.epoch_week, base.epoch_tow_s)
-    j = np.clip(np.searchsorted(t_b, t_r), 1, max(t_b.size - 1, 1)) if t_b.size > 1 else np.zeros(t_r.size, int)
-    if t_b.size > 1:
-        j = np.where(np.abs(t_b[j - 1] - t_r) <= np.abs(t_b[j] - t_r), j - 1, j)
-    age = np.abs(t_b[j] - t_r)
+    if causal:
+        j = np.searchsorted(t_b, t_r + tolerance_s, "right") - 1
+        before = j >= 0
+        j = np.clip(j, 0, max(t_b.size - 1, 0))
+        age = np.where(before, np.abs(t_r - t_b[j]), np.inf)
+    else:
+        j = np.clip(np.searchsorted(t_b, t_r), 1, max(t_b.size - 1, 1)) if t_b.size > 1 else np.zeros(t_r.size, int)
+        if t_b.size > 1:
+            j = np.where(np.abs(t_b[j - 1] - t_r) <= np.abs(t_b[j] - t_r), j - 1, j)
+        age = np.abs(t_b[j] - t_r)
     matched = age <= max_age_s
     if not np.any(matched):
         raise PgnssError(f"no base epoch within {max_age_s:.0f} s of any rover epoch "

@@ -91,17 +91,43 @@ def nominal_interval_s(tags_s: np.ndarray) -> float:
     return max(round(d, 3), 1e-3)
 
 
+def causal_intervals_s(tags_s: np.ndarray, header_interval_s: float | None = None,
+                       n_steps: int = 10) -> np.ndarray:
+    """(n,) the observation interval each epoch is put on a grid with, known at that epoch.
+
+    The header's INTERVAL when the file gives one; else the median of the tag steps seen so far
+    (the first ``n_steps`` of them, then fixed), rounded to 1 ms; the first epoch, before any
+    step, is rounded to 1 ms. A live stream knows no later epoch, so neither does this.
+    """
+    tags = np.asarray(tags_s, float)
+    n = tags.size
+    if header_interval_s is not None and np.isfinite(header_interval_s) and header_interval_s > 0:
+        return np.full(n, float(header_interval_s))
+    out = np.full(n, 1e-3)
+    steps = np.diff(tags)
+    for i in range(1, n):
+        s = steps[: min(i, n_steps)]
+        s = s[s > 0]
+        if s.size:
+            out[i] = max(round(float(np.median(s)), 3), 1e-3)
+    return out
+
+
 def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None,
                  elev_mask_deg: float = 15.0, cn0_mask_dbhz: float = 0.0, sigma0_m: float = 3.0,
                  doppler_sigma_m_s: float = 0.15, base_corr_m: np.ndarray | None = None,
-                 base_var_m2: np.ndarray | None = None) -> list[GnssEpoch]:
+                 base_var_m2: np.ndarray | None = None, interval_s: float | None = None,
+                 x0_ecef_m: np.ndarray | None = None) -> list[GnssEpoch]:
     """One :class:`GnssEpoch` per receiver epoch (epochs without usable satellites are kept, empty).
 
+    Every epoch is built from its own records and what came before it (causal): the time grid
+    from ``interval_s`` (the header's INTERVAL) or :func:`causal_intervals_s`, the atmosphere at
+    the epoch's snapshot fix, the last earlier one, or ``x0_ecef_m`` before the first fix.
     ``base_corr_m``/``base_var_m2`` are per-rover-record base corrections (NaN: none) from
-    :func:`pgnss_graph.gnss.dgnss.dgnss_record_corrections`.
+    :func:`pgnss_graph.gnss.dgnss.record_corrections`.
     """
     tags = gps_seconds(co.epoch_week, co.epoch_tow_s)
-    interval = nominal_interval_s(tags)
+    interval = causal_intervals_s(tags, interval_s)
     nominal = np.round(tags / interval) * interval
     offset_s = tags - nominal
     alpha, beta = DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA
@@ -115,9 +141,9 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
             last = pos[i]
         elif last is not None:
             pos[i] = last
-    first_ok = np.nonzero(np.isfinite(pos).all(axis=1))[0]
-    if first_ok.size:
-        pos[: first_ok[0]] = pos[first_ok[0]]
+    if x0_ecef_m is not None and np.isfinite(x0_ecef_m).all() and np.linalg.norm(x0_ecef_m) > 6e6:
+        first_ok = np.nonzero(np.isfinite(pos).all(axis=1))[0]
+        pos[: first_ok[0] if first_ok.size else pos.shape[0]] = np.asarray(x0_ecef_m, float)
     lat, lon, hgt = ecef_to_geodetic(np.where(np.isfinite(pos), pos, [[6378137.0, 0, 0]]))
     el, az = sol.rec_el_rad, sol.rec_az_rad
     ok = co.usable & np.isfinite(el) & (el >= np.deg2rad(elev_mask_deg))

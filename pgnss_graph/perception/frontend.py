@@ -65,7 +65,11 @@ class PerceptionFrontEnd:
     def update(self, points_lidar: np.ndarray, t_s: float, R_enu_body: np.ndarray,
                t_enu_body_m: np.ndarray) -> FrameWalls:
         """Add one frame taken at pose T_enu_body."""
-        fw = detect_walls(points_lidar, self.seg, self.surf)
+        return self.update_walls(detect_walls(points_lidar, self.seg, self.surf), t_s, R_enu_body, t_enu_body_m)
+
+    def update_walls(self, fw: FrameWalls, t_s: float, R_enu_body: np.ndarray,
+                     t_enu_body_m: np.ndarray) -> FrameWalls:
+        """Add the walls one frame gave (sensor frame; ``fw`` is not modified) at pose T_enu_body."""
         if fw.reason:
             self.skipped.append(f"t={t_s:.1f}: {fw.reason}")
             log.info("perception: t=%.1f: %s", t_s, fw.reason)

@@ -70,10 +70,12 @@ def test_coverage_and_gaps():
 
 def test_from_series_applies_the_extrinsic():
     R = gtsam.Rot3.Yaw(np.pi / 2).matrix()
-    series = SimpleNamespace(stamp_ns=np.array([2, 1]), acc_m_s2=np.array([[1.0, 0, 0], [0, 1.0, 0]]),
-                             gyro_rad_s=np.zeros((2, 3)))
-    st = ImuStream.from_series(series, R, lambda ns: float(ns))
-    assert list(st.t_s) == [1.0, 2.0]                      # sorted by time
+    series = SimpleNamespace(stamp_ns=np.array([2_000_000_000, 1_000_000_000]),
+                             acc_m_s2=np.array([[1.0, 0, 0], [0, 1.0, 0]]),
+                             gyro_rad_s=np.zeros((2, 3)), quat_xyzw=np.full((2, 4), np.nan))
+    st = ImuStream.from_series(series, R)
+    assert np.allclose(np.diff(st.t_s), 1.0)               # sorted by time, UTC ns -> GPS s
+    assert st.R_w_body is None                             # no orientation in the messages
     assert np.allclose(st.acc_m_s2, [[-1.0, 0, 0], [0, 1.0, 0]])  # R @ a, reordered
 
 

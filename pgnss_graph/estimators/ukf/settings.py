@@ -1,0 +1,55 @@
+"""Noise, initialisation and unscented-transform settings of the reference UKF."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class UkfSettings(BaseModel):
+    """Noise, initialisation and unscented-transform settings of the reference UKF.
+
+    Noise densities are continuous-time (per sqrt(Hz)); the defaults are a consumer-grade MEMS
+    IMU (the simulator's ``consumer`` grade), deliberately not optimistic.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+    # IMU noise (body frame)
+    gyro_noise_rad_s_sqrt_hz: float = Field(3.0e-4, gt=0)
+    accel_noise_m_s2_sqrt_hz: float = Field(4.0e-3, gt=0)
+    gyro_bias_rw_rad_s2_sqrt_hz: float = Field(4.0e-5, gt=0)
+    accel_bias_rw_m_s3_sqrt_hz: float = Field(4.0e-4, gt=0)
+    imu_offset_rw_rad_sqrt_s: float = Field(1.0e-4, gt=0, description="random walk of q_ig")
+    earth_rate: bool = Field(True, description="remove the Earth rotation seen by the gyro")
+    predict_interval_s: float = Field(0.02, ge=0, description="IMU samples sharing one unscented "
+                                      "transform (0: one per sample)")
+    # no-IMU prediction (constant velocity, attitude random walk)
+    cv_accel_psd_m2_s3: float = Field(1.0, gt=0)
+    cv_rot_psd_rad2_s: float = Field(0.05, gt=0)
+    # initial standard deviations
+    init_pos_sigma_m: float = Field(20.0, gt=0, description="averaged SPP at the start: urban "
+                                    "snapshot fixes are tens of metres off (the paper starts in open sky)")
+    init_vel_sigma_m_s: float = Field(0.3, gt=0)
+    init_roll_pitch_sigma_rad: float = Field(0.03, gt=0)
+    init_yaw_sigma_rad: float = Field(0.1, gt=0, description="yaw from the IMU orientation")
+    init_gyro_bias_sigma_rad_s: float = Field(0.005, gt=0)
+    init_accel_bias_sigma_m_s2: float = Field(0.1, gt=0)
+    init_imu_offset_roll_pitch_sigma_rad: float = Field(0.02, gt=0)
+    init_imu_offset_yaw_sigma_rad: float = Field(0.1, gt=0)
+    # initialisation (S VI-C: static start, averaged GNSS and IMU)
+    static_init_s: float = Field(2.0, ge=0, description="averaging window at the start")
+    heading_min_speed_m_s: float = Field(1.5, gt=0, description="Doppler speed for a heading")
+    heading_init_distance_m: float = Field(15.0, gt=0, description="GNSS displacement for a heading")
+    # measurements
+    use_imu_orientation: bool = True
+    orientation_sigma_rad: tuple[float, float, float] = (0.02, 0.02, 0.05)
+    use_odometry: bool = True
+    use_city_model: bool = True
+    use_gnss: bool = True
+    # unscented transform (scaled, Van der Merwe)
+    alpha: float = Field(0.5, gt=0, le=1)
+    beta: float = Field(2.0, ge=0)
+    kappa: float = 0.0
+    gate_probability: Optional[float] = Field(0.9999, gt=0, lt=1, description="None: no gating")
+    max_exclusions: int = Field(3, ge=0, description="GNSS satellites excluded per epoch, at most")

@@ -1,0 +1,462 @@
+"""The LiDAR side of the navigator's front end: odometry, per-epoch scan products, city-model matches.
+
+Frames arrive one by one. Each is registered by KISS-ICP (deskewed with its per-point times;
+the pose belongs to mid-sweep), so the odometry pose of any time up to the newest frame's is
+known by interpolation on SE(3) (and, for at most ``max_extrapolation_s``, extrapolation). At a
+GNSS epoch t the front end takes the newest frame stamped at or before t and derives what the
+estimators ask of it, only as configured:
+
+- ``walls``: building walls in the sensor frame (perception, Wen et al.);
+- ``scan`` and ``features``: the deskewed frame on a 0.3 m grid and its surface/edge features
+  (scan-to-model matching and its covariance, Shetty & Gao eqs. 2-14);
+- the relative body pose between two epoch times (``BetweenFactorPose3``; an interval without
+  registered frames or with a gap over ``max_gap_s`` gets none).
+
+None of this depends on an estimate, so one pass over a data set can be recorded
+(:class:`LidarRecording`, cached on disk by :mod:`pgnss_graph.pipeline`) and replayed by
+:class:`RecordedLidar` to every estimator of a run: the replay answers only from frames whose
+events have arrived, exactly what the live :class:`LiveLidar` would have computed, which the
+cut-the-inputs test checks. :class:`CityModelMatcher` matches an epoch's scan against the city
+model from a pose guess (that part depends on the estimate, so each estimator runs its own).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from ..citymodel.calibration import MatchCovarianceModel
+from ..citymodel.footprints import Footprint
+from ..citymodel.scan_matching import MatchSettings, ModelCloud, match_scan
+from ..lidar.features import FeatureSettings, Features, extract_features
+from ..lidar.odometry import OdometrySettings, RelativePose
+from .events import LidarEvent
+
+log = logging.getLogger("pgnss_graph.lidar")
+
+#: frames stamped this little after an epoch count as at the epoch (float stamps from ns)
+STAMP_TOLERANCE_S = 1e-6
+
+
+@dataclass
+class LidarEpoch:
+    """What the newest frame at or before an epoch gives it.
+
+    Attributes
+    ----------
+    frame_index : index of the frame in its source
+    stamp_s : sweep start (GPS s);  t_ref_s : the time its odometry pose and deskewed points refer to
+    walls : perception walls in the sensor frame (``perception.frontend.FrameWalls``) or None
+    scan_m : (m, 3) float32 deskewed points on a 0.3 m grid, LiDAR frame, or None
+    features : surface/edge features of the deskewed frame, or None
+    """
+
+    frame_index: int
+    stamp_s: float
+    t_ref_s: float
+    walls: object | None = None
+    scan_m: np.ndarray | None = None
+    features: Features | None = None
+
+
+@dataclass
+class LidarProducts:
+    """Which per-epoch products to compute (each costs 20-70 ms per epoch)."""
+
+    walls: bool = True
+    scan: bool = True
+
+
+class _PoseTable:
+    """Growing table of (time, T_odom_lidar) with SE(3) interpolation."""
+
+    def __init__(self) -> None:
+        self.t = np.zeros(0)
+        self.T = np.zeros((0, 4, 4))
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, t_s: float, T: np.ndarray) -> None:
+        if self._n == self.t.size:
+            cap = max(64, 2 * self._n)
+            t = np.zeros(cap)
+            TT = np.zeros((cap, 4, 4))
+            t[: self._n], TT[: self._n] = self.t[: self._n], self.T[: self._n]
+            self.t, self.T = t, TT
+        self.t[self._n], self.T[self._n] = t_s, T
+        self._n += 1
+
+    def times(self) -> np.ndarray:
+        return self.t[: self._n]
+
+    def pose_at(self, t_s: float, max_extrapolation_s: float = 0.0, n: int | None = None) -> np.ndarray | None:
+        """(4, 4) pose at ``t_s`` from the first ``n`` entries; None outside their span (beyond
+        ``max_extrapolation_s`` after the last, at the last two entries' rate)."""
+        n = self._n if n is None else n
+        if n == 0:
+            return None
+        t = self.t[:n]
+        if t_s < t[0] - 1e-9:
+            return None
+        if t_s > t[-1]:
+            if t_s - t[-1] > max_extrapolation_s + 1e-9 or n < 2:
+                return None if t_s - t[-1] > 1e-9 else self.T[n - 1]
+            a, b = gtsam.Pose3(self.T[n - 2]), gtsam.Pose3(self.T[n - 1])
+            u = (t_s - t[-1]) / max(t[-1] - t[-2], 1e-6)
+            return b.compose(gtsam.Pose3.Expmap(gtsam.Pose3.Logmap(a.between(b)) * u)).matrix()
+        j = int(np.searchsorted(t, t_s))
+        if t[j] == t_s or j == 0:
+            return self.T[j]
+        a, b = gtsam.Pose3(self.T[j - 1]), gtsam.Pose3(self.T[j])
+        u = (t_s - t[j - 1]) / (t[j] - t[j - 1])
+        return a.compose(gtsam.Pose3.Expmap(gtsam.Pose3.Logmap(a.between(b)) * u)).matrix()
+
+    def max_gap_between(self, t0_s: float, t1_s: float, n: int | None = None) -> float:
+        """Longest interval without an entry inside [t0, t1]."""
+        n = self._n if n is None else n
+        t = self.t[:n]
+        if n == 0 or t0_s < t[0] - 1e-9:
+            return float("inf")
+        i0 = max(int(np.searchsorted(t, t0_s)) - 1, 0)
+        i1 = min(int(np.searchsorted(t, t1_s)), n - 1)
+        pts = np.concatenate([t[i0:i1 + 1], [max(t1_s, t[i1]) if t1_s > t[-1] else t[i1]]])
+        return float(np.max(np.diff(pts))) if pts.size > 1 else 0.0
+
+
+class _LidarBase:
+    """Shared queries of the live and the recorded LiDAR (odometry poses, relative poses)."""
+
+    def __init__(self, T_body_lidar: np.ndarray, settings: OdometrySettings | None) -> None:
+        self.T_body_lidar = np.asarray(T_body_lidar, float)
+        self._T_bl = gtsam.Pose3(self.T_body_lidar)
+        self.s = settings or OdometrySettings()
+        self.poses = _PoseTable()
+        self.max_extrapolation_s = 0.1
+
+    def _n(self) -> int:
+        return len(self.poses)
+
+    def body_pose(self, t_s: float) -> gtsam.Pose3 | None:
+        """T_odom_body at ``t_s`` from the frames registered so far (None where they do not reach)."""
+        T = self.poses.pose_at(t_s, self.max_extrapolation_s, self._n())
+        return None if T is None else gtsam.Pose3(T).compose(self._T_bl.inverse())
+
+    def relative(self, k_prev: int, t_prev_s: float, k: int, t_s: float) -> RelativePose | None:
+        """Relative body pose from epoch time ``t_prev_s`` to ``t_s`` with its covariance, or None
+        when the registered frames do not cover the interval without a gap over ``max_gap_s``."""
+        a, b = self.body_pose(t_prev_s), self.body_pose(t_s)
+        if a is None or b is None:
+            return None
+        if self.poses.max_gap_between(t_prev_s, t_s, self._n()) > self.s.max_gap_s:
+            return None
+        rel = a.between(b)
+        d = float(np.linalg.norm(rel.translation()))
+        sr = self.s.rot_floor_rad + self.s.rot_per_m * d
+        st = self.s.trans_floor_m + self.s.trans_per_m * d
+        return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2)
+
+    def epoch_to_frame(self, t_epoch_s: float, t_frame_s: float) -> np.ndarray | None:
+        """(4, 4) LiDAR motion from the epoch time to the frame's reference time (odometry);
+        identity when only the first frame is known and it is within one sweep of the epoch
+        (no motion is known yet: at 10 m/s that costs up to 0.5 m)."""
+        T_ep = self.poses.pose_at(t_epoch_s, self.max_extrapolation_s, self._n())
+        T_fr = self.poses.pose_at(t_frame_s, self.max_extrapolation_s, self._n())
+        if T_ep is None and T_fr is not None and self._n() == 1 and abs(t_frame_s - t_epoch_s) <= 0.1 + 1e-6:
+            return np.eye(4)
+        if T_ep is None or T_fr is None:
+            return None
+        return np.linalg.inv(T_ep) @ T_fr
+
+
+class LiveLidar(_LidarBase):
+    """KISS-ICP over frames as they arrive, and per-epoch products of the newest frame.
+
+    Parameters
+    ----------
+    T_body_lidar : (4, 4) LiDAR pose in the body frame
+    products : which per-epoch products to compute
+    max_frame_age_s : an epoch takes the newest frame only when it started this recently
+    """
+
+    def __init__(self, T_body_lidar: np.ndarray, settings: OdometrySettings | None = None,
+                 products: LidarProducts | None = None, feature_settings: FeatureSettings | None = None,
+                 perception_configs: tuple | None = None, max_frame_age_s: float = 0.2,
+                 odometry: bool = True) -> None:
+        super().__init__(T_body_lidar, settings)
+        from kiss_icp.config import load_config
+        from kiss_icp.kiss_icp import KissICP
+
+        s = self.s
+        self.products = products or LidarProducts()
+        self.feature_settings = feature_settings or FeatureSettings()
+        self.perception_configs = perception_configs
+        self.max_frame_age_s = max_frame_age_s
+        self.odometry = odometry
+        cfg = load_config(None)
+        cfg.data.max_range, cfg.data.min_range, cfg.data.deskew = s.max_range_m, s.min_range_m, s.deskew
+        if s.voxel_size_m is not None:
+            cfg.mapping.voxel_size = s.voxel_size_m
+        elif cfg.mapping.voxel_size is None:
+            cfg.mapping.voxel_size = s.max_range_m / 100.0
+        self._icp = KissICP(cfg) if odometry else None
+        self.skipped: list[str] = []
+        self.registration_s: list[float] = []
+        self._latest: tuple | None = None  # (index, stamp_s, t_ref_s, raw points, deskewed, ring)
+        self._products: dict[int, LidarEpoch] = {}
+        self.keep_all = False  # keep every epoch's products (recording), not only the newest
+        self.all_products: dict[int, LidarEpoch] = {}
+        self.frame_index: list[int] = []  # source index of each registered frame
+        self.frame_stamp_s: list[float] = []
+
+    def on_frame(self, ev: LidarEvent) -> None:
+        fr = ev.frame
+        s = self.s
+        pts = np.asarray(fr.points, float)
+        ok = np.isfinite(pts).all(axis=1)
+        rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)
+        ok &= (rng >= s.min_range_m) & (rng <= s.max_range_m)
+        t_stamp = float(ev.t_s)
+        if ok.sum() < s.min_points:
+            self.skipped.append(f"frame {ev.index} (t={t_stamp:.2f}): {int(ok.sum())} usable points "
+                                f"(< {s.min_points}); not registered")
+            return
+        kept = pts[ok]
+        if fr.time_s is not None and s.deskew:
+            tt = np.asarray(fr.time_s, float)[ok]
+            t_ref = t_stamp + 0.5 * (float(tt.min()) + float(tt.max()))
+        else:
+            tt = np.zeros(0)
+            t_ref = t_stamp
+        if len(self.poses) and t_ref <= self.poses.times()[-1]:
+            self.skipped.append(f"frame {ev.index} (t={t_ref:.3f}): time stamp not after the previous frame")
+            return
+        names = fr.fields.dtype.names or ()
+        ring = np.asarray(fr.fields["ring"])[ok] if "ring" in names else None
+        if self._icp is not None:
+            t0 = time.perf_counter()
+            deskewed, _ = self._icp.register_frame(kept, tt)
+            self.registration_s.append(time.perf_counter() - t0)
+            self.poses.append(t_ref, self._icp.last_pose.copy())
+            if len(deskewed) != len(kept):  # KISS-ICP keeps the order of the points it gets
+                ring = None
+        else:
+            deskewed = kept
+            self.poses.append(t_ref, np.eye(4))
+        self.frame_index.append(int(ev.index))
+        self.frame_stamp_s.append(t_stamp)
+        self._latest = (int(ev.index), t_stamp, t_ref, pts, np.asarray(deskewed, np.float32), ring)
+
+    def at_epoch(self, t_s: float) -> LidarEpoch | None:
+        """Products of the newest registered frame stamped at or before ``t_s`` (None if none
+        started within ``max_frame_age_s``)."""
+        if self._latest is None:
+            return None
+        idx, stamp, t_ref, raw, desk, ring = self._latest
+        if stamp > t_s + STAMP_TOLERANCE_S or t_s - stamp > self.max_frame_age_s:
+            return None
+        if idx in self._products:
+            return self._products[idx]
+        out = LidarEpoch(idx, stamp, t_ref)
+        if self.products.walls:
+            from ..perception.frontend import detect_walls
+            from ..perception.segmentation import SegmentationConfig
+            from ..perception.surfaces import SurfaceConfig
+
+            seg, surf = self.perception_configs or (SegmentationConfig(), SurfaceConfig())
+            out.walls = detect_walls(raw, seg, surf)
+        if self.products.scan:
+            from .._open3d import open3d
+
+            o3d = open3d()
+            out.features = extract_features(np.asarray(desk, float), ring, self.feature_settings)
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(desk, float)))
+            out.scan_m = np.asarray(pc.voxel_down_sample(0.3).points, np.float32)
+        self._products = {idx: out}
+        if self.keep_all:
+            self.all_products[idx] = out
+        return out
+
+    @property
+    def seconds_per_frame(self) -> float:
+        return float(np.mean(self.registration_s)) if self.registration_s else float("nan")
+
+
+@dataclass
+class LidarRecording:
+    """One live pass over a LiDAR source, for replay (``RecordedLidar``).
+
+    Attributes
+    ----------
+    t_ref_s, T_odom_lidar : (n,), (n, 4, 4) registered frames' odometry poses
+    frame_index : (n,) source index of each registered frame;  stamp_s : (n,) their stamps
+    epochs : source frame index -> the products an epoch took from that frame
+    skipped : reasons for frames not registered;  seconds_per_frame : mean KISS-ICP time
+    """
+
+    t_ref_s: np.ndarray
+    T_odom_lidar: np.ndarray
+    frame_index: np.ndarray
+    stamp_s: np.ndarray
+    epochs: dict[int, LidarEpoch]
+    skipped: list[str] = field(default_factory=list)
+    seconds_per_frame: float = float("nan")
+    product_seconds: float = float("nan")
+
+    @classmethod
+    def record(cls, events, epoch_times_s: np.ndarray, live: LiveLidar, progress=None,
+               n_expected: int | None = None) -> "LidarRecording":
+        """Run ``live`` over LiDAR ``events`` (time-ordered), taking each epoch's products where
+        a live navigator would: at the epoch, from the frames that arrived before it."""
+        t_ep = np.sort(np.asarray(epoch_times_s, float))
+        live.keep_all = True
+        e = 0
+        t_prod = 0.0
+        n = 0
+        for ev in events:
+            while e < t_ep.size and t_ep[e] < ev.t_s - STAMP_TOLERANCE_S:
+                t0 = time.perf_counter()
+                live.at_epoch(float(t_ep[e]))
+                t_prod += time.perf_counter() - t0
+                e += 1
+            live.on_frame(ev)
+            n += 1
+            if progress is not None and n_expected:
+                progress(min(n / n_expected, 1.0))
+        while e < t_ep.size:
+            live.at_epoch(float(t_ep[e]))
+            e += 1
+        return cls(live.poses.times().copy(), live.poses.T[: len(live.poses)].copy(),
+                   np.array(live.frame_index, int), np.array(live.frame_stamp_s, float),
+                   dict(live.all_products), list(live.skipped),
+                   live.seconds_per_frame, t_prod / max(t_ep.size, 1))
+
+
+class RecordedLidar(_LidarBase):
+    """A :class:`LidarRecording` replayed: answers only from frames whose events have arrived."""
+
+    def events(self):
+        """Stamp-only LiDAR events of the recorded frames (the replay needs no points)."""
+        for i, t in zip(self.rec.frame_index, self.rec.stamp_s):
+            yield LidarEvent(float(t), None, int(i))
+
+    def __init__(self, rec: LidarRecording, T_body_lidar: np.ndarray, settings: OdometrySettings | None = None,
+                 max_frame_age_s: float = 0.2) -> None:
+        super().__init__(T_body_lidar, settings)
+        self.rec = rec
+        for t, T in zip(rec.t_ref_s, rec.T_odom_lidar):
+            self.poses.append(float(t), T)
+        self._seen = 0  # registered frames whose events have arrived
+        self._last: tuple[int, float] | None = None  # (index, stamp) of the newest registered frame seen
+        self.max_frame_age_s = max_frame_age_s
+        self.skipped = rec.skipped
+        self.seconds_per_frame = rec.seconds_per_frame
+
+    def _n(self) -> int:
+        return self._seen
+
+    def on_frame(self, ev: LidarEvent) -> None:
+        n = self._seen
+        while n < self.rec.frame_index.size and self.rec.frame_index[n] <= ev.index:
+            n += 1
+        if n > self._seen and self.rec.frame_index[n - 1] == ev.index:
+            self._last = (int(ev.index), float(ev.t_s))
+        self._seen = n
+
+    def at_epoch(self, t_s: float) -> LidarEpoch | None:
+        if self._last is None:
+            return None
+        idx, stamp = self._last
+        if stamp > t_s + STAMP_TOLERANCE_S or t_s - stamp > self.max_frame_age_s:
+            return None
+        return self.rec.epochs.get(idx)
+
+
+@dataclass
+class PriorMatch:
+    """A city-model match at one epoch.
+
+    Attributes
+    ----------
+    k : epoch index;  ok : passed the gates;  reason : why not
+    p_body_enu_m : (3,) matched body position at the epoch time, ENU metres
+    cov_enu_m2 : (3, 3) calibrated covariance, ENU
+    info_map : (3, 3) raw feature information (for calibration)
+    guess_enu_m : (3,) body position the match started from
+    fitness, rmse_m, jump_m, n_features : ICP quality
+    """
+
+    k: int
+    ok: bool
+    reason: str
+    p_body_enu_m: np.ndarray
+    cov_enu_m2: np.ndarray
+    info_map: np.ndarray
+    guess_enu_m: np.ndarray
+    fitness: float
+    rmse_m: float
+    jump_m: float
+    n_features: int
+    seconds: float = float("nan")
+
+
+class CityModelMatcher:
+    """Scan-to-model ICP of an epoch's scan from a pose guess, gated, with the calibrated
+    feature covariance. The matched LiDAR pose belongs to the frame's reference time and is moved
+    to the epoch time along the odometry before it becomes a body-position prior."""
+
+    def __init__(self, footprints: list[Footprint], T_body_lidar: np.ndarray,
+                 matching: MatchSettings | None = None, covariance: MatchCovarianceModel | None = None,
+                 feature_settings: FeatureSettings | None = None) -> None:
+        self.model = ModelCloud(footprints, matching)
+        self.T_body_lidar = np.asarray(T_body_lidar, float)
+        self.cov_model = covariance or MatchCovarianceModel()
+        self.feat_settings = feature_settings or FeatureSettings()
+
+    def match(self, k: int, le: LidarEpoch, d_ep_fr: np.ndarray, T_enu_body_guess: gtsam.Pose3,
+              search_m: float = 0.0) -> PriorMatch | None:
+        """Match at epoch k. ``d_ep_fr``: (4, 4) LiDAR motion from the epoch to the frame time.
+        ``search_m`` > 0 (no recent prior: start-up, or lost) also starts ICP from a grid of
+        horizontal offsets within that radius (Shetty & Gao, Fig. 5) and keeps the gated match
+        with the highest fitness; the jump gate grows by the radius."""
+        if le is None or le.scan_m is None:
+            return None
+        t_start = time.perf_counter()
+        G = T_enu_body_guess.matrix() @ self.T_body_lidar @ d_ep_fr
+        s = self.model.s
+        offsets = [np.zeros(2)]
+        if search_m > 0:
+            step = max(search_m / 3.0, 1.0)
+            g = np.arange(-search_m, search_m + 1e-9, step)
+            offsets += [np.array([a, b]) for a in g for b in g if 0 < np.hypot(a, b) <= search_m + 1e-9]
+        best = None
+        for off in offsets:
+            G_try = G.copy()
+            G_try[:2, 3] += off
+            m = match_scan(self.model, le.scan_m, G_try, le.features, self.feat_settings)
+            m.jump_m = float(np.linalg.norm(m.T_map_lidar[:2, 3] - G[:2, 3]))
+            if search_m > 0 and not m.ok and m.reason.startswith("jump") and m.jump_m <= s.max_jump_m + search_m:
+                m.ok, m.reason = True, ""
+            if best is None or (m.ok, m.fitness) > (best.ok, best.fitness):
+                best = m
+        m = best
+        T_map_body = m.T_map_lidar @ np.linalg.inv(d_ep_fr) @ np.linalg.inv(self.T_body_lidar)
+        cov = self.cov_model.covariance(m.info_map) if m.n_features else np.full((3, 3), np.inf)
+        ok, reason = m.ok, m.reason
+        if ok:
+            sig_max = float(np.sqrt(np.max(np.linalg.eigvalsh(cov))))
+            if sig_max > s.max_sigma_m:
+                ok, reason = False, (f"features leave a direction unconstrained (sigma {sig_max:.1f} m "
+                                     f"> {s.max_sigma_m} m)")
+        return PriorMatch(k, ok, reason, T_map_body[:3, 3].copy(), cov, m.info_map,
+                          np.asarray(T_enu_body_guess.translation()), m.fitness, m.rmse_m, m.jump_m,
+                          m.n_features, time.perf_counter() - t_start)
+
+
+__all__ = ["LidarEpoch", "LidarProducts", "LiveLidar", "LidarRecording", "RecordedLidar",
+           "CityModelMatcher", "PriorMatch", "STAMP_TOLERANCE_S"]

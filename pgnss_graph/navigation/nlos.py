@@ -1,0 +1,268 @@
+"""The code that decides NLOS, per epoch, at the predicted pose: LiDAR walls, the city model, C/N0.
+
+One decision path serves every estimator (the fixed-lag graph, the UKF, the snapshot ``wls_nc``
+and, re-run at the smoothed poses, the batch):
+
+1. **LiDAR walls** (Wen et al.): the walls of the epoch's frame, placed in ENU with the
+   predicted pose, join the wall map; their top edges, raised to the building height, are cast
+   into the skyplot from the predicted antenna; a satellite under a top edge is NLOS, corrected
+   by the mirror-image excess of a wall facing it, else excluded (or down-weighted).
+2. **City model**, decided robustly against where the receiver may be: each satellite's line of
+   sight is cast from the predicted antenna and from candidate positions around it (rings at
+   one and two horizontal standard deviations of the prediction, Gaussian-weighted); it is
+   *model-blocked* only where the weighted share of blocked candidates reaches
+   ``robust_share`` (and *model-clear* where it stays below 1 - ``robust_share``). Where
+   ``complete_with_city_model``, a model-blocked signal is an NLOS candidate even without a
+   LiDAR wall, and an NLOS signal without a LiDAR reflector takes the model's shortest
+   reflection whose two legs are free, its variance inflated by what the position uncertainty
+   does to the excess path (2 sigma_h cos el). ``drop_model_blocked`` then removes
+   model-blocked signals outright (Shetty & Gao's elimination; ``uncorrected``: those not
+   corrected). With a prediction less certain than ``shadow_above_sigma_m`` (a start-up) the
+   candidates are a grid over the whole uncertainty weighted by how well the epoch's signals
+   fit each (:mod:`.shadow`, shadow matching), and the most likely candidate is returned as a
+   better linearisation point. LiDAR walls need no such care: they are placed relative to the
+   antenna, so a position error moves both together.
+3. **C/N0 confirmation**: a geometric NLOS flag stands only when the signal is
+   ``cn0_deficit_db`` below the receiver's LOS envelope, learnt online
+   (:class:`~pgnss_graph.perception.cn0_model.OnlineCn0Envelope`) from the signals before it.
+   Where there is no geometry at all yet (no confirmed LiDAR wall, the city model undecided: a
+   start-up), a signal ``cn0_only_deficit_db`` below the envelope is down-weighted on its C/N0
+   alone; a uniform deficit (an envelope off by a constant) down-weights every signal alike,
+   which leaves the solution unchanged.
+
+Everything comes from data at or before the epoch: the frame, the prediction, the envelope.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..citymodel.footprints import Footprint
+from ..citymodel.mesh import extrude
+from ..citymodel.reflection import shortest_free_reflection
+from ..citymodel.visibility import CityVisibility
+from ..frames import EnuFrame, azimuth_elevation
+from ..gnss.epochs import GnssEpoch
+from ..perception.cn0_model import Cn0Envelope, OnlineCn0Envelope
+from ..perception.frontend import PerceptionFrontEnd
+from ..perception.height import HeightSource
+from ..perception.nlos import CORRECTED, DOWNWEIGHTED, EXCLUDED, LOS, NlosConfig, NoReflector
+from ..perception.segmentation import SegmentationConfig
+from ..perception.skyplot import TopEdges
+from ..perception.surfaces import SurfaceConfig
+
+#: action of a signal removed because the city model blocks its line of sight
+MODEL_BLOCKED = "model_blocked"
+
+
+@dataclass
+class EpochDecisions:
+    """Per satellite of one epoch (arrays over ``epoch.n``).
+
+    Attributes
+    ----------
+    sat : (n,) ids;  rec_index : (n,) record numbers in the stream
+    az_rad, el_rad : (n,) seen from the predicted antenna
+    action : (n,) 'los', 'corrected', 'excluded', 'downweighted', 'model_blocked'
+    excess_m : (n,) excess path subtracted from the pseudorange (0 unless corrected)
+    extra_var_m2 : (n,) variance added to the pseudorange's (inf: not used)
+    geometric_nlos : (n,) under a top edge or blocked by the model (before the C/N0 check)
+    lidar_nlos : (n,) under a LiDAR top edge;  model_blocked : (n,) the model blocks the LOS
+    nlos : (n,) the decision: NLOS (geometric and, where configured, confirmed by C/N0)
+    cn0_deficit_db : (n,) below the LOS envelope
+    edges : the LiDAR top edges the decision used (skyplots)
+    shadow : the shadow-matching posterior when the prediction was too uncertain (else None)
+    """
+
+    sat: np.ndarray
+    rec_index: np.ndarray
+    az_rad: np.ndarray
+    el_rad: np.ndarray
+    action: np.ndarray
+    excess_m: np.ndarray
+    extra_var_m2: np.ndarray
+    geometric_nlos: np.ndarray
+    lidar_nlos: np.ndarray
+    model_blocked: np.ndarray
+    nlos: np.ndarray
+    cn0_deficit_db: np.ndarray
+    edges: TopEdges | None = None
+    shadow: object | None = None
+
+    @classmethod
+    def none(cls, ep: GnssEpoch) -> "EpochDecisions":
+        n = ep.n
+        z = np.zeros(n, bool)
+        return cls(ep.sat, ep.rec_index, ep.az_rad, ep.el_rad, np.full(n, LOS, dtype="<U13"), np.zeros(n),
+                   np.zeros(n), z, z.copy(), z.copy(), z.copy(), np.zeros(n))
+
+    def apply(self, ep: GnssEpoch) -> GnssEpoch:
+        """The epoch with these corrections (pr - excess, variance + extra, inf dropped)."""
+        from ..gnss.epochs import correct_epoch
+
+        return correct_epoch(ep, self.excess_m, self.extra_var_m2)
+
+
+@dataclass
+class NlosSettings:
+    """How the decision is made (built from the run configuration's ``perception`` and ``fusion``)."""
+
+    lidar: bool = True
+    complete_with_city_model: bool = True
+    use_city_model_heights: bool = True
+    drop_model_blocked: str = "none"  # none | uncorrected | all
+    cn0_deficit_db: float | None = 3.0
+    default_height_m: float = 40.0
+    fov_top_deg: float = 10.0
+    nlos: NlosConfig = dataclasses.field(default_factory=NlosConfig)
+    segmentation: SegmentationConfig = dataclasses.field(default_factory=SegmentationConfig)
+    surfaces: SurfaceConfig = dataclasses.field(default_factory=SurfaceConfig)
+    robust_share: float = 0.8
+    shadow_above_sigma_m: float = 4.0
+    cn0_only_deficit_db: float | None = 8.0
+
+
+class CityModelNlos:
+    """The one ray-cast path: which lines of sight the city model blocks, and the model's
+    shortest free single-bounce reflection for the signals that need one."""
+
+    def __init__(self, footprints: list[Footprint], frame: EnuFrame | None = None) -> None:
+        self.visibility = CityVisibility(list(footprints))
+        self.walls = extrude(list(footprints))[1]
+        self.shadow = None
+        if frame is not None:
+            from .shadow import ShadowMatching
+
+            self.shadow = ShadowMatching(self.visibility, list(footprints), frame)
+
+    def blocked(self, antenna_enu_m: np.ndarray, sat_dir_enu: np.ndarray) -> np.ndarray:
+        return self.visibility.blocked(antenna_enu_m, sat_dir_enu)
+
+    def blocked_share(self, antenna_enu_m: np.ndarray, sat_dir_enu: np.ndarray,
+                      sigma_h_m: float | None) -> np.ndarray:
+        """(n,) probability-weighted share of candidate antenna positions (the prediction, and 8
+        each on rings at 1 and 2 ``sigma_h_m``) from which each line of sight is blocked."""
+        d = np.asarray(sat_dir_enu, float).reshape(-1, 3)
+        a = np.asarray(antenna_enu_m, float)
+        if sigma_h_m is None or not np.isfinite(sigma_h_m) or sigma_h_m < 0.1:
+            return self.blocked(a, d).astype(float)
+        ang = np.arange(8) * np.pi / 4
+        ring = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(8)])
+        offs = np.vstack([np.zeros(3), sigma_h_m * ring, 2.0 * sigma_h_m * ring])
+        # each candidate stands for the probability mass of its annulus of a 2-D Gaussian:
+        # r < 0.5 sigma, 0.5-1.5 sigma, beyond 1.5 sigma
+        m0, m1 = 1.0 - np.exp(-0.125), np.exp(-0.125) - np.exp(-1.125)
+        w = np.r_[m0, np.full(8, m1 / 8), np.full(8, np.exp(-1.125) / 8)]
+        o = np.repeat(a[None, :] + offs, len(d), axis=0)
+        dd = np.tile(d, (len(offs), 1))
+        b = self.visibility.blocked(o, dd).reshape(len(offs), len(d))
+        return w @ b
+
+    def reflection_excess(self, antenna_enu_m: np.ndarray, sat_dir_enu: np.ndarray, max_dist_m: float) -> np.ndarray:
+        scene = self.visibility.scene
+        return shortest_free_reflection(antenna_enu_m, sat_dir_enu, self.walls, max_dist_m,
+                                        lambda o, d, t_far: ~scene.blocked(o, d, t_far))
+
+
+class NlosDecider:
+    """Per-epoch NLOS decisions (see the module docstring). Stateful: the wall map grows with the
+    frames and the C/N0 envelope with the signals, in the order the epochs come."""
+
+    def __init__(self, settings: NlosSettings, frame: EnuFrame, lever_arm_m: np.ndarray,
+                 T_body_lidar: np.ndarray | None, footprints: list[Footprint] | None = None,
+                 envelope: OnlineCn0Envelope | Cn0Envelope | None = None,
+                 city: CityModelNlos | None = None) -> None:
+        self.s = settings
+        self.frame = frame
+        self.lever = np.asarray(lever_arm_m, float)
+        fps = list(footprints or [])
+        self.city = city if city is not None else (CityModelNlos(fps, frame) if fps else None)
+        self.perception = None
+        if settings.lidar and T_body_lidar is not None:
+            T = np.asarray(T_body_lidar, float)
+            self.perception = PerceptionFrontEnd(
+                HeightSource(fps if settings.use_city_model_heights else [], default_height_m=settings.default_height_m),
+                T[:3, :3], T[:3, 3], fov_top_deg=settings.fov_top_deg, nlos=settings.nlos,
+                seg=settings.segmentation, surf=settings.surfaces)
+        self.envelope = envelope if envelope is not None else OnlineCn0Envelope()
+        self.learn = isinstance(self.envelope, OnlineCn0Envelope)
+
+    def decide(self, ep: GnssEpoch, R_enu_body: np.ndarray, t_enu_body_m: np.ndarray,
+               lidar_epoch=None, sigma_h_m: float | None = None) -> EpochDecisions:
+        """Decisions for ``ep`` with the body at (R_enu_body, t_enu_body_m) (the prediction);
+        ``lidar_epoch``: the epoch's :class:`~pgnss_graph.navigation.lidar.LidarEpoch` or None;
+        ``sigma_h_m``: horizontal standard deviation of the predicted antenna (None: exact)."""
+        s = self.s
+        R = np.asarray(R_enu_body, float)
+        ant_enu = np.asarray(t_enu_body_m, float) + R @ self.lever
+        if ep.n == 0:
+            return EpochDecisions.none(ep)
+        ant = self.frame.to_ecef(ant_enu)
+        az, el = azimuth_elevation(ant, ep.sat_pos_ecef_m)
+        d = (ep.sat_pos_ecef_m - ant) @ self.frame.R_enu_ecef.T
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        n = ep.n
+        edges = None
+        have_walls = False
+        if self.perception is not None:
+            if lidar_epoch is not None and lidar_epoch.walls is not None:
+                self.perception.update_walls(lidar_epoch.walls, ep.t_s, R, np.asarray(t_enu_body_m, float))
+            dec = self.perception.decide(ep.t_s, ant_enu, d, az, el)
+            have_walls = len(dec.edges) > 0
+            lidar_nlos, action, excess, var, edges = (dec.nlos.copy(), dec.action.astype("<U13"), dec.excess_m.copy(),
+                                                      dec.extra_var_m2.copy(), dec.edges)
+        else:
+            lidar_nlos = np.zeros(n, bool)
+            action, excess, var = np.full(n, LOS, dtype="<U13"), np.zeros(n), np.zeros(n)
+        use_city = self.city is not None
+        deficit = self.envelope.deficit_db(el, ep.cn0_dbhz)
+        shadow = None
+        ant_city = ant_enu
+        if use_city and sigma_h_m is not None and sigma_h_m > s.shadow_above_sigma_m and self.city.shadow is not None:
+            shadow = self.city.shadow.locate(ep, ant_enu, sigma_h_m, deficit)
+        if shadow is not None:
+            share, ant_city = shadow.blocked_share, shadow.antenna_enu_m
+        else:
+            share = self.city.blocked_share(ant_enu, d, sigma_h_m) if use_city else np.zeros(n)
+        blocked = share >= s.robust_share
+        geometric = lidar_nlos.copy()
+        if use_city and s.complete_with_city_model:
+            geometric |= blocked
+            need = geometric & (action != CORRECTED)
+            if need.any():
+                cfg = s.nlos
+                e = self.city.reflection_excess(ant_city, d[need], cfg.max_reflection_distance_m)
+                idx = np.nonzero(need)[0]
+                has = np.isfinite(e)
+                sig_h = shadow.sigma_h_m if shadow is not None else (sigma_h_m or 0.0)
+                sig_pos = 2.0 * sig_h * np.cos(el[idx[has]])
+                action[idx[has]], excess[idx[has]] = CORRECTED, e[has]
+                var[idx[has]] = cfg.correction_sigma_m ** 2 + sig_pos ** 2
+                rest = idx[~has]
+                if cfg.no_reflector == NoReflector.EXCLUDE:
+                    action[rest], var[rest] = EXCLUDED, np.inf
+                else:
+                    action[rest], var[rest] = DOWNWEIGHTED, cfg.downweight_sigma_m ** 2
+                excess[rest] = 0.0
+        flag = geometric.copy()
+        if s.cn0_deficit_db is not None:
+            flag &= deficit > s.cn0_deficit_db
+        action = np.where(flag, action, LOS).astype("<U13")
+        excess = np.where(flag, excess, 0.0)
+        var = np.where(flag, var, 0.0)
+        if s.cn0_only_deficit_db is not None and not have_walls and not use_city:  # no geometry at all
+            weak = (deficit > s.cn0_only_deficit_db) & (action == LOS)
+            action[weak], var[weak] = DOWNWEIGHTED, s.nlos.downweight_sigma_m ** 2
+        if s.drop_model_blocked != "none" and use_city:
+            drop = blocked if s.drop_model_blocked == "all" else blocked & (action != CORRECTED)
+            action[drop], var[drop], excess[drop] = MODEL_BLOCKED, np.inf, 0.0
+        if self.learn:
+            self.envelope.add(el, ep.cn0_dbhz)
+        return EpochDecisions(ep.sat, ep.rec_index, az, el, action, excess, var, geometric, lidar_nlos,
+                              blocked, flag, deficit, edges, shadow)
+
+
+__all__ = ["EpochDecisions", "NlosSettings", "NlosDecider", "CityModelNlos", "MODEL_BLOCKED"]

@@ -1,0 +1,229 @@
+"""The reference UKF of Shetty & Gao as a navigator: the same events, the same front end.
+
+Per GNSS epoch t: predict with the IMU samples that arrived since the previous epoch (constant
+velocity without IMU); LiDAR odometry against the cloned previous pose; the front end at the
+predicted pose (NLOS decisions with the fusion's settings, scan-to-model match) exactly as the
+graph navigator runs it; IMU orientation; GNSS double differences (or clock-eliminated
+pseudorange differences without a base). Nothing looks ahead: the paper's static
+initialisation averages the first ``static_init_s`` of GNSS, and those epochs are reported
+unavailable.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import PgnssError
+from ..estimators.ukf import Ukf, UkfSettings, earth_rate_enu
+from ..estimators.ukf.filter import UpdateInfo, chunks, initial_filter, receiver_clocks
+from ..factors.geometry import ecef_T_enu
+from ..platform import Platform
+from ..sensors.imu import ImuStream
+from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
+from .lidar import CityModelMatcher
+from .navigator import EpochRecord, NavEstimate
+from .nlos import NlosDecider
+from .settings import NavigatorSettings
+
+
+class UkfNavigator:
+    """Push events; after each GNSS epoch the filter's estimate of it (``NavEstimate``).
+
+    Parameters
+    ----------
+    settings : the UKF's own settings
+    front : the front end's settings (NLOS decisions, matching): the fusion navigator's, so the
+        graph and the filter are compared on identical inputs
+    platform, footprints, lidar : as for :class:`~pgnss_graph.navigation.navigator.Navigator`
+    """
+
+    def __init__(self, settings: UkfSettings, front: NavigatorSettings, platform: Platform, footprints=None,
+                 lidar=None, name: str = "ukf") -> None:
+        self.s = settings
+        self.front = front
+        self.platform = platform
+        self.name = name
+        self.lidar = lidar
+        fps = list(footprints or [])
+        self.imu = ImuStream.empty()
+        self.decider = NlosDecider(front.nlos_settings(), platform.frame, platform.lever_arm_m,
+                                   platform.T_body_lidar if lidar is not None else None, fps,
+                                   envelope=front.envelope())
+        self.matcher = None
+        if front.city_model_priors and fps and lidar is not None:
+            f = front.fusion
+            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features)
+        self.lever = np.asarray(platform.lever_arm_m, float)
+        self.T_ecef_enu = ecef_T_enu(platform.frame)
+        self.omega_ie = earth_rate_enu(platform.frame) if settings.earth_rate else np.zeros(3)
+        self.rot_cov = np.diag(np.asarray(settings.orientation_sigma_rad, float) ** 2)
+        self.ukf: Ukf | None = None
+        self._buf: list[tuple[float, np.ndarray]] = []
+        self.k = -1
+        self._last_k = -1
+        self._t_last: float | None = None
+        self._last_prior = -10**9
+        self.counts = {"odometry": 0, "city_model": 0, "imu_orientation": 0, "dd": 0, "pr_diff": 0,
+                       "rejected": 0, "excluded": 0, "resets": 0}
+        self.nis: dict[str, list[float]] = {"odometry": [], "city_model": [], "imu_orientation": [], "gnss": []}
+        self.init_info: dict = {}
+        self.history: list[NavEstimate] = []
+        self.records: list[EpochRecord] = []
+        self.keep_records = True
+        self._order = OrderChecker()
+
+    def push(self, ev: Event) -> list[NavEstimate]:
+        self._order(ev)
+        if isinstance(ev, ImuEvent):
+            self.imu.append(ev.samples)
+            return []
+        if isinstance(ev, LidarEvent):
+            if self.lidar is not None:
+                self.lidar.on_frame(ev)
+            return []
+        if isinstance(ev, GnssEvent):
+            out = self._on_gnss(ev)
+            self.history.append(out)
+            return [out]
+        raise PgnssError(f"unknown event {type(ev).__name__}")
+
+    def run(self, events, progress=None, n_expected: int | None = None) -> "UkfNavigator":
+        n = 0
+        for ev in events:
+            self.push(ev)
+            if progress is not None and isinstance(ev, GnssEvent) and n_expected:
+                n += 1
+                progress(min(n / n_expected, 1.0))
+        return self
+
+    def finish(self) -> list[NavEstimate]:
+        return []
+
+    def _note(self, info: UpdateInfo | None, key: str) -> None:
+        if info is None:
+            return
+        if info.accepted:
+            self.counts[key] += 1
+            self.nis["gnss" if key in ("dd", "pr_diff") else key].append(info.nis)
+        else:
+            self.counts["rejected"] += 1
+
+    def _predict(self, t_a: float, t_b: float) -> None:
+        ukf, s = self.ukf, self.s
+        if len(self.imu) == 0:
+            ukf.predict_constant_velocity(t_b - t_a)
+            return
+        dts, gyro, acc, stale = self.imu.segments(t_a, t_b)
+        i = 0
+        while i < len(dts):  # runs of fresh IMU samples, and gaps bridged without it
+            j = i
+            while j < len(dts) and stale[j] == stale[i]:
+                j += 1
+            if stale[i]:
+                ukf.predict_constant_velocity(float(dts[i:j].sum()))
+            else:
+                for sl in chunks(dts[i:j], s.predict_interval_s):
+                    ukf.predict(dts[i:j][sl], gyro[i:j][sl], acc[i:j][sl])
+            i = j
+
+    def _on_gnss(self, ev: GnssEvent) -> NavEstimate:
+        t_start = time.perf_counter()
+        self.k += 1
+        k = self.k
+        ep0 = ev.epoch
+        s = self.s
+        frame = self.platform.frame
+        lever = self.lever
+        just_started = False
+        rel = None
+        if self.ukf is None:
+            if np.isfinite(ep0.spp_ecef_m).all():
+                self._buf.append((ep0.t_s, frame.to_enu(ep0.spp_ecef_m)))
+            if self.lidar is not None and self._t_last is not None:
+                rel = self.lidar.relative(k - 1, self._t_last, k, ep0.t_s)
+            self._t_last = ep0.t_s
+            if self._buf and ep0.t_s - self._buf[0][0] >= s.static_init_s - 1e-9:
+                out = initial_filter(s, self._buf, ep0, k, self.imu if len(self.imu) else None, rel, frame,
+                                     lever, self.omega_ie)
+                if out is not None:
+                    self.ukf, self.init_info = out
+                    just_started = True
+            if self.ukf is None:
+                self.records.append(EpochRecord(k, None, ep0, None, None, rel, None, None, None))
+                return NavEstimate(k, ep0.t_s, "unavailable", latency_s=time.perf_counter() - t_start)
+        else:
+            self._predict(self._t_last, ep0.t_s)
+            if s.use_odometry and self.lidar is not None and self.ukf.has_clone:
+                rel = self.lidar.relative(self._last_k, self._t_last, k, ep0.t_s)
+                if rel is not None:
+                    self._note(self.ukf.update_odometry(rel.T_prev_curr, rel.covariance_6x6), "odometry")
+            self._t_last = ep0.t_s
+        ukf = self.ukf
+        le = self.lidar.at_epoch(ep0.t_s) if self.lidar is not None else None
+        pm, d_ep_fr = None, None
+        if s.use_city_model and self.matcher is not None and le is not None:
+            d_ep_fr = self.lidar.epoch_to_frame(ep0.t_s, le.t_ref_s)
+            if d_ep_fr is not None:
+                lost = k - self._last_prior > self.front.lost_after
+                pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, self.front.search_m if lost else 0.0)
+                if pm is not None and pm.ok:
+                    info = ukf.update_position_prior(pm.p_body_enu_m, pm.cov_enu_m2,
+                                                     gate_probability=None if lost else s.gate_probability)
+                    self._note(info, "city_model")
+                    if info.accepted:
+                        self._last_prior = k
+        if s.use_imu_orientation and not just_started:
+            Rm = self.imu.orientation_at(ep0.t_s)
+            if Rm is not None:
+                self._note(ukf.update_orientation(Rm, self.rot_cov, s.gate_probability), "imu_orientation")
+        # the front end's NLOS decisions at the filter's current (predicted, then corrected by
+        # odometry, match and attitude: all of time t) pose
+        pose = ukf.pose
+        R_att = pose.rotation().matrix()
+        if self.front.ahrs_attitude:
+            ahrs = self.imu.orientation_at(ep0.t_s)
+            R_att = ahrs if ahrs is not None else R_att
+        Pp = ukf.block_cov("p")
+        sigma_h = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
+        dec = self.decider.decide(ep0, R_att, np.asarray(pose.translation()), le, sigma_h)
+        ep = dec.apply(ep0)
+        if s.use_gnss:
+            use_sd = ep.sd_m is not None and int(np.isfinite(ep.sd_m).sum()) >= 2
+            systems = list(self.platform.systems)
+            info = (ukf.update_double_differences(ep, self.T_ecef_enu, lever, systems) if use_sd
+                    else ukf.update_pseudoranges(ep, self.T_ecef_enu, lever, systems))
+            if info is not None:
+                self.counts["excluded"] += info.n_excluded
+            self._note(info, "dd" if use_sd else "pr_diff")
+        self.records.append(EpochRecord(k, k, ep0, ep, dec, rel, pm, le, d_ep_fr))
+        if not (np.isfinite(ukf.P).all() and np.isfinite(ukf.x.vec).all()):
+            self.counts["resets"] += 1  # diverged: start again from the next epochs' GNSS
+            self.ukf, self._buf, self._last_k = None, [], -1
+            return NavEstimate(k, ep0.t_s, "unavailable", decisions=dec, latency_s=time.perf_counter() - t_start)
+        ant_enu, ant_cov = ukf.antenna_enu(lever)
+        pose = ukf.pose
+        q = pose.rotation().toQuaternion()
+        clocks = receiver_clocks(ep, frame.to_ecef(ant_enu), list(self.platform.systems))
+        t = ep0.t_s
+        if ep.sd_m is None and clocks and np.isfinite(next(iter(clocks.values()))):
+            t = t - next(iter(clocks.values()))  # true time = nominal tag - receiver clock
+        ukf.clone_pose()
+        self._last_k = k
+        return NavEstimate(k, float(t), "fix" if ep.n else "predicted", False, frame.to_ecef(ant_enu),
+                           np.asarray(pose.translation()), np.array([q.x(), q.y(), q.z(), q.w()]), ukf.v,
+                           ant_cov, clocks, dec, int(ep.n), time.perf_counter() - t_start)
+
+    def trajectory(self, name: str | None = None):
+        from ..trajectory import Trajectory
+
+        tr = Trajectory.from_estimates(self.history, self.platform.frame, name or self.name)
+        tr.info.update(self.counts)
+        tr.info["n_priors"] = self.counts["city_model"]
+        tr.info["nis"] = {key: np.array(v) for key, v in self.nis.items()}
+        tr.info["init"] = self.init_info
+        return tr
+
+
+__all__ = ["UkfNavigator"]

@@ -1,0 +1,316 @@
+"""The run folder: trajectories, ``metrics.json`` (DESIGN section 12), the report and its figures.
+
+Every output is written under a temporary name and renamed, so an interrupted run leaves no
+file that looks finished; the run folder's ``trajectories/`` holds exactly this run's methods.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..evaluation.metrics import ErrorStats, MatchedErrors, error_stats, match
+from ..io.solution_files import atomic_write
+from .stages import Stages
+
+log = logging.getLogger("pgnss_graph.run")
+
+#: online methods (causal) and offline ones (they look ahead), as the report states them
+ONLINE = ("fgo_fixed_lag", "fgo_fixed_lag_filter", "fusion_fixed_lag", "fusion_fixed_lag_filter", "ukf")
+OFFLINE = ("fgo_batch", "fgo_batch_raw", "fusion_batch")
+
+
+def _round(v) -> float | None:
+    return None if v is None or not np.isfinite(v) else round(float(v), 4)
+
+
+def per_record(nav, rc_size: int):
+    """Per-record arrays of a navigator's decisions: action, nlos, excess, extra variance,
+    evaluated (a decision was made), model_blocked."""
+    action = np.full(rc_size, "los", dtype="<U13")
+    nlos = np.zeros(rc_size, bool)
+    blocked = np.zeros(rc_size, bool)
+    excess = np.zeros(rc_size)
+    var = np.zeros(rc_size)
+    ev = np.zeros(rc_size, bool)
+    for r in nav.records:
+        d = r.decisions
+        if d is None or d.rec_index.size == 0:
+            continue
+        i = d.rec_index
+        action[i], nlos[i], blocked[i], excess[i], var[i], ev[i] = (d.action, d.nlos, d.model_blocked,
+                                                                     d.excess_m, d.extra_var_m2, True)
+    return {"action": action, "nlos": nlos, "model_blocked": blocked, "excess_m": excess,
+            "extra_var_m2": var, "evaluated": ev}
+
+
+class RunOutputs:
+    """Writes a run folder from the stages' results."""
+
+    def __init__(self, st: Stages, out: Path) -> None:
+        self.st = st
+        self.out = out
+        self.cfg = st.cfg
+        self.data = st.data
+        self.plots_dir = out / "plots"
+        self.match_errors: dict = {}
+        self._truth_nlos = None
+
+    def write(self) -> tuple[dict[str, ErrorStats], dict]:
+        st, data, out = self.st, self.data, self.out
+        tdir = out / "trajectories"
+        tdir.mkdir(parents=True, exist_ok=True)
+        for old in list(tdir.glob("*.csv")) + list(tdir.glob("*.tum")):
+            if old.stem not in st.results:
+                old.unlink()  # a reused run folder keeps no stale method
+        stats: dict[str, ErrorStats] = {}
+        matched: dict[str, MatchedErrors] = {}
+        methods_json = {}
+        frame = data.frame
+        for name, r in st.results.items():
+            r.to_csv(tdir / f"{name}.csv")
+            if frame is not None:
+                r.to_tum(tdir / f"{name}.tum", frame)
+            lat = r.latency_s
+            entry = {"runtime_s": round(float(r.runtime_s), 4) if np.isfinite(r.runtime_s) else 0.0,
+                     "epoch_latency_p95_ms": (round(float(np.nanpercentile(lat, 95)) * 1e3, 3)
+                                              if lat is not None and np.isfinite(lat).any() else None),
+                     "online": name in ONLINE or name in ("ls", "wls", "dgnss", "wls_nc")}
+            if lat is not None and np.isfinite(lat).any():
+                entry["epoch_latency_p50_ms"] = round(float(np.nanpercentile(lat, 50)) * 1e3, 3)
+            if data.truth is not None:
+                mm = match(r, data.truth)
+                s = error_stats(mm)
+                stats[name], matched[name] = s, mm
+                entry.update({k: _round(getattr(s, k)) for k in (
+                    "h_mean_m", "h_std_m", "h_rms_m", "h_p50_m", "h_p95_m", "h_max_m", "v_rms_m",
+                    "availability")})
+                entry["n_epochs"] = s.n_epochs
+            else:
+                entry["availability"] = round(float(np.mean(r.available)), 4)
+                entry["n_epochs"] = int(len(r))
+            methods_json[name] = entry
+        nlos_block, table2 = self._nlos(matched)
+        metrics = {"dataset": data.name, "truth": data.truth_label if data.truth is not None else None,
+                   "complete": not st.errors, "errors": dict(st.errors), "methods": methods_json,
+                   "nlos": nlos_block, "pgnss_graph": __version__,
+                   "causality": {"online": [n for n in methods_json if methods_json[n]["online"]],
+                                 "offline_look_ahead": [n for n in methods_json if not methods_json[n]["online"]]}}
+        if table2:
+            metrics["nlos_epochs"] = table2
+        fusion_block, fusion_plots = self._fusion()
+        if fusion_block:
+            metrics["fusion"] = fusion_block
+        with atomic_write(out / "metrics.json") as f:
+            json.dump(metrics, f, indent=2, allow_nan=False)
+        plots: list[Path] = []
+        if self.cfg.plots and matched:
+            plots = self._plots(matched)
+        if self.cfg.plots and "fgo" in st.navigators and st.navigators["fgo"].lidar is not None:
+            plots += self._skyplots()
+        plots += fusion_plots
+        from ..evaluation.report import write_report
+
+        write_report(out / "report.md", data.name, metrics, stats, plots, data.truth_label)
+        return stats, metrics
+
+    # -- NLOS -----------------------------------------------------------------------------------
+    def truth_nlos(self):
+        d = self.data
+        if self._truth_nlos is None and d.satellites_csv is not None and Path(d.satellites_csv).exists():
+            from ..evaluation.nlos_metrics import truth_labels
+
+            self._truth_nlos = truth_labels(d.satellites_csv, self.st.gnss().rover)
+        return self._truth_nlos
+
+    def _nlos(self, matched) -> tuple[dict | None, dict]:
+        """NLOS scores of the ``fgo_fixed_lag`` navigator's decisions against the simulator's
+        labels, and the errors on corrected epochs only (Wen et al. Table II)."""
+        nav = self.st.navigators.get("fgo")
+        if nav is None or nav.lidar is None:
+            return None, {}
+        from ..evaluation.nlos_metrics import nlos_scores
+
+        rc = self.st.gnss().rover
+        pr = per_record(nav, rc.pr_m.size)
+        lid = nav.lidar
+        block = {"frames_used": int(sum(1 for r in nav.records if r.lidar is not None)),
+                 "seconds_per_frame": round(float(np.mean(nav.front_end_s)) if nav.front_end_s else 0.0, 4),
+                 "n_corrected": int(np.sum(pr["action"] == "corrected")),
+                 "n_excluded": int(np.sum(pr["action"] == "excluded")),
+                 "decided_at": "predicted pose (causal)",
+                 "cn0_envelope_signals": int(nav.decider.envelope.n_added)}
+        if getattr(lid, "seconds_per_frame", None) is not None:
+            block["odometry_seconds_per_frame"] = _round(lid.seconds_per_frame)
+        tn = self.truth_nlos()
+        if tn is not None:
+            block.update(nlos_scores(pr["nlos"], tn, pr["evaluated"]))
+        from ..gnss.time import gps_seconds
+
+        corrected = np.zeros(rc.n_epochs, bool)
+        corrected[rc.epoch[pr["action"] == "corrected"]] = True
+        corrected_t = gps_seconds(rc.epoch_week, rc.epoch_tow_s)[corrected]
+        table2 = {}
+        for name, mm in matched.items():
+            sel = np.isin(np.round(mm.t_gps_s), np.round(corrected_t))
+            if np.any(sel):
+                s = error_stats(MatchedErrors(mm.t_gps_s[sel], mm.err_enu_m[sel], mm.available[sel]))
+                table2[name] = {k: _round(getattr(s, k)) for k in ("h_mean_m", "h_std_m", "h_rms_m", "availability")}
+                table2[name]["n_epochs"] = s.n_epochs
+        return block, table2
+
+    def _skyplots(self) -> list[Path]:
+        from ..evaluation.plots import skyplot
+
+        nav = self.st.navigators["fgo"]
+        recs = [r for r in nav.records if r.decisions is not None and r.decisions.edges is not None]
+        if not recs:
+            return []
+        self.plots_dir.mkdir(exist_ok=True)
+        order = sorted(recs, key=lambda r: -int(np.sum(r.decisions.action != "los")))
+        chosen = sorted(order[: self.cfg.perception.skyplots], key=lambda r: r.k)
+        tn = self.truth_nlos()
+        out = []
+        for r in chosen:
+            v = r.decisions
+            truth = tn[v.rec_index] if tn is not None else None
+            out.append(skyplot(v, self.plots_dir / f"skyplot_epoch{r.k:04d}.png",
+                               f"{self.data.name}: epoch {r.k}, top edges and decisions (at the prediction)", truth))
+        return out
+
+    # -- fusion ---------------------------------------------------------------------------------
+    def _fusion(self) -> tuple[dict | None, list[Path]]:
+        """The LiDAR front end's own figures: odometry, city-model matches (errors and NEES
+        against the truth), ray-cast NLOS against the simulator's labels, next to the LiDAR's."""
+        st = self.st
+        nav = st.navigators.get("fusion")
+        if nav is None:
+            return None, []
+        from scipy.spatial.transform import Rotation
+
+        from ..evaluation.fusion_metrics import match_errors, match_summary, odometry_errors, truth_body_enu
+
+        data, frame = self.data, self.data.frame
+        rec = st.recording()
+        rels = [r.odometry for r in nav.records if r.odometry is not None]
+        n_ep = len(nav.records)
+        block: dict = {"pseudorange_mode": st.fusion_graph_settings().pseudorange_mode.value,
+                       "city_model_nlos": self.cfg.fusion.city_model_nlos.value,
+                       "odometry": {"frames_registered": int(rec.t_ref_s.size), "frames_skipped": len(rec.skipped),
+                                    "seconds_per_frame": _round(rec.seconds_per_frame),
+                                    "relative_poses": len(rels), "epochs": n_ep},
+                       "matching": {}}
+        secs = [r.prior.seconds for r in nav.records if r.prior is not None]
+        if secs:
+            block["matching"]["seconds_per_match"] = round(float(np.mean(secs)), 4)
+        priors_by = {"fusion_fixed_lag": {r.k: r.prior for r in nav.records if r.prior is not None}}
+        if "fusion_batch" in st.navigators:
+            priors_by["fusion_batch"] = st.navigators["fusion_batch"].priors
+        if "ukf" in st.navigators:
+            priors_by["ukf"] = {r.k: r.prior for r in st.navigators["ukf"].records if r.prior is not None}
+        ref_name = next((n for n in ("fusion_batch", "fusion_fixed_lag") if n in st.results), None)
+        plots: list[Path] = []
+        errs = {}
+        body = None
+        if ref_name is not None:
+            r = st.results[ref_name]
+            if r.quat_xyzw is not None and len(r) == n_ep:
+                q = np.where(np.isfinite(r.quat_xyzw), r.quat_xyzw, [0.0, 0.0, 0.0, 1.0])
+                R = Rotation.from_quat(q).as_matrix()
+                body = r.body_enu_m
+                tb = (truth_body_enu(data.truth, r.t_gps_s, frame, R, data.lever_arm_m)
+                      if data.truth is not None else None)
+                if tb is not None:
+                    block["odometry"].update(odometry_errors(rels, tb, R))
+                for name, pri in priors_by.items():
+                    ent = {"n_attempted": len(pri), "n_accepted": int(sum(pm.ok for pm in pri.values())),
+                           "rejected": _reasons(pri)}
+                    if tb is not None:
+                        me = match_errors(pri, r.t_gps_s, tb)
+                        errs[name] = me
+                        ent.update(match_summary(me))
+                    block["matching"][name] = ent
+                self.match_errors = errs
+                if self.cfg.plots:
+                    plots += self._fusion_plots(priors_by, body, ref_name, errs)
+        tn = self.truth_nlos()
+        if tn is not None:
+            from ..evaluation.nlos_metrics import nlos_scores
+
+            rc = st.gnss().rover
+            pf = per_record(nav, rc.pr_m.size)
+            cm = {"city_model": nlos_scores(pf["model_blocked"], tn, pf["evaluated"])}
+            fgo = st.navigators.get("fgo")
+            if fgo is not None and fgo.lidar is not None:
+                pg = per_record(fgo, rc.pr_m.size)
+                cm["perception_same_signals"] = nlos_scores(pg["nlos"], tn, pf["evaluated"] & pg["evaluated"])
+            block["nlos_by_ray_casting"] = cm
+        return block, plots
+
+    def _fusion_plots(self, priors_by, body_enu, ref_name, errs) -> list[Path]:
+        from ..evaluation.plots import nees_over_time, priors_over_map
+
+        data = self.data
+        self.plots_dir.mkdir(exist_ok=True)
+        out = []
+        pri = priors_by.get(ref_name) or next(iter(priors_by.values()), {})
+        acc = [pm for pm in pri.values() if pm.ok]
+        if acc:
+            truth_enu = (data.frame.to_enu(data.truth.pos_ecef_m[data.truth.available])
+                         if data.truth is not None and not data.truth.static else None)
+            out.append(priors_over_map(np.array([pm.p_body_enu_m for pm in acc]),
+                                       np.array([pm.cov_enu_m2 for pm in acc]), self.plots_dir / "city_model_priors.png",
+                                       data.footprints_xy, body_enu, truth_enu, ref_name,
+                                       f"{data.name}: city-model priors ({ref_name})",
+                                       every=self.cfg.fusion.plots_every))
+        me = errs.get(ref_name)
+        if me is not None and np.any(me.usable):
+            u = me.usable
+            out.append(nees_over_time(me.t_s[u], me.nees[u], self.plots_dir / "city_model_nees.png",
+                                      title=f"{data.name}: city-model match NEES ({ref_name})"))
+        return out
+
+    def _plots(self, matched) -> list[Path]:
+        from ..evaluation.plots import error_cdf, error_over_time, trajectories_over_map
+
+        data, res = self.data, self.st.results
+        self.plots_dir.mkdir(exist_ok=True)
+        pdir = self.plots_dir
+        paths = [error_over_time(matched, pdir / "error_over_time.png", f"{data.name}: horizontal error"),
+                 error_cdf(matched, pdir / "error_cdf.png", f"{data.name}: error CDF")]
+        duel = {n: matched[n] for n in ("ukf", "fusion_fixed_lag_filter", "fusion_fixed_lag", "fusion_batch")
+                if n in matched}
+        if "ukf" in duel and len(duel) > 1:
+            # the filter the graph must beat, on the same measurements
+            paths += [error_over_time(duel, pdir / "ukf_vs_graph_error.png", f"{data.name}: UKF vs factor graph"),
+                      error_cdf(duel, pdir / "ukf_vs_graph_cdf.png", f"{data.name}: UKF vs factor graph")]
+        if data.frame is not None:
+            tracks = {n: r.enu_m(data.frame)[r.available] for n, r in res.items()}
+            truth_enu = (data.frame.to_enu(data.truth.pos_ecef_m[data.truth.available])
+                         if data.truth is not None else None)
+            paths.append(trajectories_over_map(tracks, pdir / "trajectories.png", data.footprints_xy,
+                                               truth_enu, f"{data.name}: trajectories"))
+        return paths
+
+
+def _reasons(priors: dict) -> dict[str, int]:
+    """Counts of rejected matches by the first words of their reason."""
+    out: dict[str, int] = {}
+    for pm in priors.values():
+        if not pm.ok:
+            # the reason up to its first number: 'fitness 0.21 < 0.35' -> 'fitness'
+            words = []
+            for w in pm.reason.split():
+                if any(c.isdigit() for c in w):
+                    break
+                words.append(w.strip("(,"))
+            key = " ".join(words) or pm.reason.split(" ")[0] or "rejected"
+            out[key] = out.get(key, 0) + 1
+    return dict(sorted(out.items(), key=lambda x: -x[1]))
+
+
+__all__ = ["RunOutputs", "per_record", "ONLINE", "OFFLINE"]

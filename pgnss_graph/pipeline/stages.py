@@ -1,0 +1,313 @@
+"""The stages of ``pgnss run``, each a function of the data set and the configuration.
+
+=================  ==========================================================================
+stage              what it runs
+=================  ==========================================================================
+snapshot           ``ls``, ``wls``, ``dgnss``: one epoch at a time
+gnss               GNSS events (causal epochs) shared by every estimator
+lidar              one live LiDAR pass (KISS-ICP, walls, scans, features), recorded and cached
+online             the navigators: ``fgo_fixed_lag`` (GNSS factors, LiDAR NLOS decisions),
+                   ``fusion_fixed_lag`` (+ odometry, city-model priors, ray-cast elimination),
+                   ``ukf`` (the reference filter on the fusion's front end); causal
+snapshot NLOS      ``wls_nc``: the snapshot solver with the ``fgo_fixed_lag`` navigator's
+                   decisions (each made at that epoch's predicted pose)
+offline            ``fgo_batch``, ``fusion_batch``: batch solves on a navigator's records,
+                   re-deciding at the smoothed poses (they look ahead)
+=================  ==========================================================================
+
+A stage that fails raises :class:`~pgnss_graph.errors.PgnssError`; the run records it against
+the methods that needed it and goes on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import pickle
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..config import Method, RunConfig
+from ..errors import PgnssError
+from ..estimators.batch import solve_batch
+from ..estimators.settings import PseudorangeMode
+from ..frames import EnuFrame
+from ..gnss.dgnss import dgnss
+from ..gnss.spp import SnapshotSolution, SppConfig, solve_snapshot
+from ..navigation.batch import OfflineBatch
+from ..navigation.lidar import LidarProducts, LidarRecording, LiveLidar, RecordedLidar
+from ..navigation.navigator import Navigator
+from ..navigation.settings import NavigatorSettings
+from ..navigation.sources import GnssInputs, gnss_inputs, replay
+from ..navigation.ukf import UkfNavigator
+from ..trajectory import Trajectory
+from .dataset import Dataset, Progress, cache_dir
+
+log = logging.getLogger("pgnss_graph.run")
+
+SNAPSHOT = (Method.LS, Method.WLS, Method.DGNSS)
+NEEDS_WLS = (Method.WLS_NC, Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.FUSION_BATCH,
+             Method.FUSION_FIXED_LAG, Method.UKF)
+FUSION = (Method.FUSION_BATCH, Method.FUSION_FIXED_LAG, Method.UKF)
+
+
+def snapshot_trajectory(sol: SnapshotSolution, name: str, runtime_s: float, status: str = "fix") -> Trajectory:
+    return Trajectory(sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m, sol.available, source=name,
+                      status=np.where(sol.available, status, "unavailable"), n_sat=sol.n_sat, hdop=sol.hdop,
+                      runtime_s=runtime_s)
+
+
+@dataclass
+class Stages:
+    """The run's shared state, filled stage by stage (each computed once, on demand)."""
+
+    cfg: RunConfig
+    data: Dataset
+    progress: Progress
+    results: dict[str, Trajectory] = field(default_factory=dict)
+    errors: dict[str, str] = field(default_factory=dict)
+    navigators: dict[str, object] = field(default_factory=dict)
+    _gnss: GnssInputs | None = None
+    _recording: LidarRecording | None = None
+    _wls: SnapshotSolution | None = None
+
+    # -- snapshot ---------------------------------------------------------------------------
+    def spp_config(self, method: str) -> SppConfig:
+        s = self.cfg.snapshot
+        return SppConfig.for_method(method, elev_mask_deg=s.elev_mask_deg, cn0_mask_dbhz=s.cn0_mask_dbhz,
+                                    sigma0_m=s.sigma0_m)
+
+    def snapshot(self, m: Method) -> Trajectory:
+        d = self.data
+        t0 = time.perf_counter()
+        g = self.gnss_raw()
+        x0 = d.rover.header.approx_pos_ecef_m
+        if m == Method.DGNSS:
+            if g["base"] is None:
+                raise PgnssError("no base station in this dataset")
+            sol = dgnss(g["rover"], g["base"], d.base_pos_ecef_m, self.spp_config("dgnss"), d.nav, x0_ecef_m=x0)
+            return snapshot_trajectory(sol, m.value, time.perf_counter() - t0, "dgnss")
+        if m == Method.WLS:
+            return snapshot_trajectory(self.wls(), m.value, time.perf_counter() - t0)
+        sol = solve_snapshot(g["rover"], self.spp_config(m.value), d.nav, x0_ecef_m=x0, method=m.value)
+        return snapshot_trajectory(sol, m.value, time.perf_counter() - t0)
+
+    def gnss_raw(self) -> dict:
+        if not hasattr(self, "_raw"):
+            from ..gnss.observables import code_observables
+            from ..gnss.pipeline import check_nav_coverage
+
+            d = self.data
+            rc = code_observables(d.rover, d.nav, d.systems)
+            check_nav_coverage(d.rover, d.nav, rc)
+            bc = code_observables(d.base, d.nav, d.systems) if d.base is not None else None
+            self._raw = {"rover": rc, "base": bc}
+        return self._raw
+
+    def wls(self) -> SnapshotSolution:
+        if self._wls is None:
+            d = self.data
+            self._wls = solve_snapshot(self.gnss_raw()["rover"], self.spp_config("wls"), d.nav,
+                                       x0_ecef_m=d.rover.header.approx_pos_ecef_m, method="wls")
+        return self._wls
+
+    # -- GNSS events ------------------------------------------------------------------------
+    def gnss(self) -> GnssInputs:
+        if self._gnss is None:
+            d = self.data
+            wls = self.wls()
+            if not np.any(wls.available):
+                raise PgnssError("no epoch has a snapshot fix to start from")
+            raw = self.gnss_raw()
+            self._gnss = gnss_inputs(d.rover, d.nav, d.systems, self.cfg.graph, base=d.base,
+                                     base_pos_ecef_m=d.base_pos_ecef_m, rover_code=raw["rover"],
+                                     base_code=raw["base"], wls=wls)
+            if d.frame is None:
+                d.frame = EnuFrame.at(wls.pos_ecef_m[np.nonzero(wls.available)[0][0]])
+        return self._gnss
+
+    # -- LiDAR ------------------------------------------------------------------------------
+    def perception_on(self) -> bool:
+        p = self.cfg.perception
+        if p.enabled and not self.data.has_lidar:
+            raise PgnssError("perception.enabled is true but the dataset has no LiDAR bag")
+        return self.data.has_lidar if p.enabled is None else bool(p.enabled)
+
+    def perception_on_safe(self) -> bool:
+        try:
+            return self.perception_on()
+        except PgnssError:
+            return False
+
+    def fusion_unavailable(self) -> str:
+        d, f = self.data, self.cfg.fusion
+        why = ""
+        if not d.has_lidar:
+            why = "no LiDAR in this dataset (fusion needs a bag, KITTI folder or PCD files)"
+        elif not d.footprints:
+            why = "no city model in this dataset (fusion needs dataset.city_model)"
+        if why and f.enabled:
+            raise PgnssError(f"fusion.enabled is true but {why}")
+        return why if f.enabled is not False else "fusion.enabled is false"
+
+    def recording(self) -> LidarRecording:
+        """One live LiDAR pass over the data (cached by the frames, settings and epochs)."""
+        if self._recording is None:
+            self._recording = self._record_lidar()
+        return self._recording
+
+    def _record_lidar(self) -> LidarRecording:
+        from ..perception.segmentation import SegmentationConfig
+        from ..perception.surfaces import SurfaceConfig
+
+        d, f = self.data, self.cfg.fusion
+        t_ep = self.gnss().t_s
+        src = Path(d.lidar_path)
+        files = sorted(src.rglob("*")) if src.is_dir() else [src]
+        stamp = "|".join(f"{q.name}:{q.stat().st_size}:{int(q.stat().st_mtime)}" for q in files if q.is_file())
+        key = hashlib.sha256((stamp + f.odometry.model_dump_json() + f.features.model_dump_json()
+                              + d.lidar_topic + str(d.lidar_rate_hz) + repr(d.T_body_lidar.tolist())
+                              + hashlib.sha256(np.round(t_ep, 3).tobytes()).hexdigest()
+                              + __version__ + _source_digest()).encode()).hexdigest()[:16]
+        path = cache_dir() / "lidar" / f"{key}.pkl"
+        if path.exists():
+            try:
+                with open(path, "rb") as fh:
+                    rec = pickle.load(fh)
+                log.info("reusing the LiDAR pass in %s", path)
+                return rec
+            except Exception as exc:  # a damaged cache is recomputed, never trusted
+                log.warning("LiDAR cache %s unreadable (%s); recomputing", path, exc)
+        live = LiveLidar(d.T_body_lidar, f.odometry, LidarProducts(walls=True, scan=True), f.features,
+                         (SegmentationConfig(), SurfaceConfig()))
+        n_expected = int((t_ep[-1] - t_ep[0] + 1.0) * d.lidar_rate_hz) if t_ep.size else None
+        self.progress("lidar pass", 0.0)
+        rec = LidarRecording.record(d.lidar_events(), t_ep, live,
+                                    progress=lambda x: self.progress("lidar pass", x), n_expected=n_expected)
+        if rec.t_ref_s.size < 2:
+            raise PgnssError(f"{src}: LiDAR odometry registered {rec.t_ref_s.size} frames; "
+                             + (rec.skipped[0] if rec.skipped else "no frames"))
+        for line in rec.skipped[:5]:
+            log.warning("odometry: %s", line)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".part")
+        with open(tmp, "wb") as fh:
+            pickle.dump(rec, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        tmp.replace(path)
+        return rec
+
+    # -- online -----------------------------------------------------------------------------
+    def fusion_graph_settings(self):
+        f = self.cfg.fusion
+        mode = f.pseudorange_mode or (PseudorangeMode.DOUBLE_DIFFERENCE if self.data.base is not None
+                                      else PseudorangeMode.UNDIFFERENCED)
+        return self.cfg.graph.model_copy(update={"pseudorange_mode": mode})
+
+    def navigator_settings(self, kind: str) -> NavigatorSettings:
+        cfg = self.cfg
+        if kind == "fusion":
+            return NavigatorSettings.fusion_of(self.fusion_graph_settings(), cfg.perception, cfg.fusion)
+        return NavigatorSettings.gnss(cfg.graph, cfg.perception)
+
+    def _events(self, lidar: RecordedLidar | None, imu: bool = True):
+        return replay(self.gnss().events, lidar.events() if lidar is not None else None,
+                      self.data.imu() if imu else None)
+
+    def navigator(self, kind: str) -> Navigator:
+        """The ``fgo`` (GNSS) or ``fusion`` navigator, run over the whole data set once."""
+        if kind in self.navigators:
+            return self.navigators[kind]
+        g = self.gnss()
+        d = self.data
+        s = self.navigator_settings(kind)
+        lidar = None
+        if kind == "fusion" or self.perception_on():
+            lidar = RecordedLidar(self.recording(), d.T_body_lidar, self.cfg.fusion.odometry)
+        name = "fusion_fixed_lag" if kind == "fusion" else "fgo_fixed_lag"
+        nav = Navigator(s, d.platform(g.systems), d.footprints, lidar, name)
+        self.progress(name, 0.0)
+        nav.run(self._events(lidar), progress=lambda x: self.progress(name, x), n_expected=len(g.events))
+        self.navigators[kind] = nav
+        return nav
+
+    def ukf(self) -> UkfNavigator:
+        g = self.gnss()
+        d = self.data
+        lidar = RecordedLidar(self.recording(), d.T_body_lidar, self.cfg.fusion.odometry)
+        if d.imu() is None:
+            log.warning("ukf: no IMU; constant-velocity prediction")
+        u = UkfNavigator(self.cfg.ukf, self.navigator_settings("fusion"), d.platform(g.systems), d.footprints,
+                         lidar, "ukf")
+        self.progress("ukf", 0.0)
+        u.run(self._events(lidar), progress=lambda x: self.progress("ukf", x), n_expected=len(g.events))
+        self.navigators["ukf"] = u
+        return u
+
+    # -- snapshot with the navigator's decisions --------------------------------------------
+    def wls_nc(self) -> Trajectory:
+        if not self.perception_on():
+            raise PgnssError("no LiDAR in this dataset (perception needs a bag)")
+        from ..perception.nlos import NlosConfig
+        from ..perception.wls_nc import restore_for_geometry
+
+        nav = self.navigator("fgo")
+        t0 = time.perf_counter()
+        g = self.gnss()
+        rc = g.rover
+        excess = np.zeros(rc.pr_m.size)
+        var = np.zeros(rc.pr_m.size)
+        for r in nav.records:
+            if r.decisions is not None:
+                excess[r.decisions.rec_index] = r.decisions.excess_m
+                var[r.decisions.rec_index] = r.decisions.extra_var_m2
+        scfg = self.spp_config("wls")
+        wls = self.wls()
+        if self.cfg.perception.wls_nc_restore:
+            var = restore_for_geometry(rc, var, wls.clock_systems, NlosConfig().downweight_sigma_m,
+                                       wls.pos_ecef_m, scfg.max_gdop, scfg.elev_mask_deg)
+        extra = np.where(np.isfinite(var), excess, np.nan)
+        sol = solve_snapshot(rc, scfg, self.data.nav, x0_ecef_m=self.data.rover.header.approx_pos_ecef_m,
+                             extra_m=extra, var_extra_m2=np.where(np.isfinite(var), var, 0.0), method="wls_nc")
+        return snapshot_trajectory(sol, "wls_nc", time.perf_counter() - t0 + float(np.sum(nav.front_end_s)))
+
+    # -- offline ----------------------------------------------------------------------------
+    def batch(self, kind: str) -> Trajectory:
+        nav = self.navigator(kind)
+        name = "fusion_batch" if kind == "fusion" else "fgo_batch"
+        self.progress(name, 0.0)
+        b = OfflineBatch(nav, name)
+        if kind == "fusion":
+            est = b.solve(self.data.footprints, passes=self.cfg.fusion.batch_passes, redecide=True, rematch=True,
+                          progress=lambda x: self.progress(name, x))
+        else:
+            est = b.solve(self.data.footprints, passes=1 if nav.lidar is not None else 0, redecide=True,
+                          progress=lambda x: self.progress(name, x))
+        self.navigators[name] = b
+        return est
+
+    def raw_batch(self) -> Trajectory:
+        """The batch without any NLOS handling (``fgo_batch_raw``: what the corrections gain)."""
+        g = self.gnss()
+        d = self.data
+        gs = self.cfg.graph.model_copy(update={"marginals": False})
+        return solve_batch([e.epoch for e in g.events], gs, d.frame, d.lever_arm_m, g.systems, "fgo_batch_raw")
+
+
+def _source_digest() -> str:
+    """Digest of the code whose output the LiDAR cache holds (a changed feature extractor must
+    not reuse features computed by the old one)."""
+    from ..lidar import features
+    from ..navigation import lidar
+    from ..perception import segmentation, surfaces
+
+    h = hashlib.sha256()
+    for mod in (features, lidar, segmentation, surfaces):
+        h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
+__all__ = ["Stages", "snapshot_trajectory"]

@@ -1,0 +1,133 @@
+"""The IMU stream: samples in GPS seconds, rotated into the body frame, growing as they arrive.
+
+One type serves every consumer: the graph's preintegration (``factors.imu``), the reference
+UKF's prediction and orientation updates, and the perception's attitude (the AHRS orientation
+when the IMU message carries one). A live navigator appends samples as their events arrive, so
+whatever reads the stream at epoch t sees only samples stamped at or before t.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+@dataclass
+class ImuStream:
+    """Time-ordered IMU samples.
+
+    Attributes
+    ----------
+    t_s : (n,) GPS seconds
+    acc_m_s2 : (n, 3) specific force, body frame
+    gyro_rad_s : (n, 3) angular rate, body frame
+    R_w_body : (n, 3, 3) AHRS orientation (its reference frame, ENU-like, <- body), NaN rows
+        where a message had none; None when no sample had one
+    """
+
+    t_s: np.ndarray
+    acc_m_s2: np.ndarray
+    gyro_rad_s: np.ndarray
+    R_w_body: np.ndarray | None = None
+    _chunks: list = field(default_factory=list, repr=False)
+
+    @classmethod
+    def empty(cls) -> "ImuStream":
+        return cls(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), None)
+
+    @classmethod
+    def from_series(cls, imu, R_body_imu: np.ndarray | None = None) -> "ImuStream":
+        """From an :class:`~pgnss_graph.datasets.rosbag_source.ImuSeries` (IMU frame, UTC ns)."""
+        from ..datasets.ros_messages import unix_ns_to_gps
+
+        R = np.eye(3) if R_body_imu is None else np.asarray(R_body_imu, float)
+        t = np.asarray(unix_ns_to_gps(np.asarray(imu.stamp_ns, np.int64)), float).reshape(-1)
+        ok = np.isfinite(imu.acc_m_s2).all(axis=1) & np.isfinite(imu.gyro_rad_s).all(axis=1)
+        o = np.argsort(t[ok], kind="stable")
+        q = np.asarray(imu.quat_xyzw, float)[ok][o]
+        Rw = None
+        qok = np.isfinite(q).all(axis=1) & (np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 0.5)
+        if qok.any():
+            Rw = np.full((q.shape[0], 3, 3), np.nan)
+            Rw[qok] = Rotation.from_quat(q[qok]).as_matrix() @ R.T
+        return cls(t[ok][o], (imu.acc_m_s2[ok] @ R.T)[o], (imu.gyro_rad_s[ok] @ R.T)[o], Rw)
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+    def slice(self, t_from_s: float, t_to_s: float) -> "ImuStream":
+        """Samples with t_from < t <= t_to (what an event carries between two others)."""
+        a = int(np.searchsorted(self.t_s, t_from_s, "right"))
+        b = int(np.searchsorted(self.t_s, t_to_s, "right"))
+        return ImuStream(self.t_s[a:b], self.acc_m_s2[a:b], self.gyro_rad_s[a:b],
+                         None if self.R_w_body is None else self.R_w_body[a:b])
+
+    def append(self, other: "ImuStream") -> None:
+        """Add later samples (a live stream growing event by event); older ones are ignored."""
+        if len(other) == 0:
+            return
+        keep = other.t_s > (self.t_s[-1] if len(self) else -np.inf)
+        if not keep.any():
+            return
+        n_old = len(self)
+        self.t_s = np.concatenate([self.t_s, other.t_s[keep]])
+        self.acc_m_s2 = np.concatenate([self.acc_m_s2, other.acc_m_s2[keep]])
+        self.gyro_rad_s = np.concatenate([self.gyro_rad_s, other.gyro_rad_s[keep]])
+        if other.R_w_body is not None or self.R_w_body is not None:
+            mine = self.R_w_body if self.R_w_body is not None else np.full((n_old, 3, 3), np.nan)
+            theirs = (other.R_w_body[keep] if other.R_w_body is not None
+                      else np.full((int(keep.sum()), 3, 3), np.nan))
+            self.R_w_body = np.concatenate([mine, theirs])
+
+    def drop_before(self, t_s: float) -> None:
+        """Forget samples older than ``t_s`` (bounded memory in long live runs)."""
+        a = int(np.searchsorted(self.t_s, t_s, "left"))
+        if a > 0:
+            self.t_s, self.acc_m_s2, self.gyro_rad_s = self.t_s[a:], self.acc_m_s2[a:], self.gyro_rad_s[a:]
+            if self.R_w_body is not None:
+                self.R_w_body = self.R_w_body[a:]
+
+    def covers(self, t0_s: float, t1_s: float, max_gap_s: float) -> bool:
+        """Samples span [t0, t1] (the last one held for at most ``max_gap_s``) with no gap longer
+        than ``max_gap_s``."""
+        if self.t_s.size < 2 or self.t_s[0] > t0_s or self.t_s[-1] < t1_s - max_gap_s:
+            return False
+        i0 = max(int(np.searchsorted(self.t_s, t0_s, "right")) - 1, 0)
+        i1 = min(int(np.searchsorted(self.t_s, t1_s, "left")), self.t_s.size - 1)
+        return bool(np.all(np.diff(self.t_s[i0:i1 + 1]) <= max_gap_s))
+
+    def segments(self, t_a: float, t_b: float, max_hold_s: float = 0.2
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(dts, gyro, acc, stale) of the zero-order-hold segments covering (t_a, t_b]; a
+        segment is ``stale`` when its sample is more than ``max_hold_s`` old (an IMU gap, or
+        before the first sample): the caller predicts those without the IMU."""
+        if len(self) == 0:
+            return np.array([t_b - t_a]), np.zeros((1, 3)), np.zeros((1, 3)), np.array([True])
+        inside = self.t_s[(self.t_s > t_a) & (self.t_s < t_b)]
+        edges = np.concatenate([[t_a], inside, [t_b]])
+        dts = np.diff(edges)
+        j = np.searchsorted(self.t_s, edges[:-1], side="right") - 1
+        stale = (j < 0) | (edges[1:] - self.t_s[np.clip(j, 0, None)] > max_hold_s)
+        j = np.clip(j, 0, len(self.t_s) - 1)
+        keep = dts > 0
+        return dts[keep], self.gyro_rad_s[j[keep]], self.acc_m_s2[j[keep]], stale[keep]
+
+    def orientation_at(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True) -> np.ndarray | None:
+        """(3, 3) AHRS orientation of the sample nearest ``t_s`` (``causal``: the latest at or
+        before it), None beyond ``max_gap_s`` or without orientation."""
+        if self.R_w_body is None or len(self) == 0:
+            return None
+        j = int(np.searchsorted(self.t_s, t_s, "right"))
+        cands = [j - 1] if causal else [i for i in (j - 1, j) if i < len(self)]
+        cands = [i for i in cands if i >= 0]
+        if not cands:
+            return None
+        i = min(cands, key=lambda i: abs(self.t_s[i] - t_s))
+        if abs(self.t_s[i] - t_s) > max_gap_s or not np.isfinite(self.R_w_body[i]).all():
+            return None
+        return self.R_w_body[i]
+
+
+__all__ = ["ImuStream"]
