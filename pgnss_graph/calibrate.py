@@ -21,7 +21,8 @@ import yaml
 from .citymodel.calibration import MatchCovarianceModel, consistency, fit
 from .config import Method, RunConfig
 from .errors import PgnssError
-from .pipeline import Progress, RunPipeline
+from .pipeline import RunPipeline
+from .pipeline.dataset import Progress
 
 
 @dataclass
@@ -57,14 +58,12 @@ def collect_matches(cfg: RunConfig, out_dir: str | Path, progress: Progress | No
     """
     methods = list(dict.fromkeys([Method.WLS, Method.FUSION_FIXED_LAG, method]))
     cfg = cfg.model_copy(update={"methods": methods})
-    pipe = RunPipeline(cfg, out_dir, progress)
-    res = pipe.run()
-    data = getattr(pipe, "data", None)
-    if data is None or data.truth is None:
+    res = RunPipeline(cfg, out_dir, progress).run()
+    if res.dataset.truth is None:
         raise PgnssError(f"{cfg.run_name}: calibration needs ground truth (dataset.truth)")
-    # the run's own match errors against the truth (RunPipeline._fusion_outputs)
-    me = getattr(pipe, "match_errors", {}).get(method.value)
-    if method.value not in pipe.results or not pipe.fusion or me is None:
+    # the run's own match errors against the truth (pipeline.outputs)
+    me = res.match_errors.get(method.value)
+    if method.value not in res.trajectories or me is None:
         raise PgnssError(f"{cfg.run_name}: {method.value} failed: {res.errors.get(method.value, 'no result')}")
     u = me.usable
     out = {"err_enu_m": me.err_enu_m[u], "info_map": me.info_map[u], "t_s": me.t_s[u], "k": me.k[u]}

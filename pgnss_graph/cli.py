@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import sys
 import time
 from pathlib import Path
@@ -175,6 +176,42 @@ def run(
 
 
 @app.command()
+def stream(
+    config: Optional[Path] = typer.Argument(None, help="Run configuration YAML or a built-in name "
+                                            "(default: the built-in urban canyon)."),
+    method: str = typer.Option("fusion", "--method", help="fusion (GNSS + LiDAR + city model), gnss "
+                               "(GNSS factors, LiDAR NLOS decisions) or ukf."),
+    out: str = typer.Option("-", "--out", help="CSV file, or - for standard output."),
+    realtime: bool = typer.Option(False, "--realtime", help="Pace the replay at the data's own clock."),
+    speed: float = typer.Option(1.0, "--speed", help="With --realtime: this many times faster."),
+    smoothed: bool = typer.Option(False, "--smoothed", help="Also write the lag-smoothed estimates."),
+    until: Optional[float] = typer.Option(None, "--until", help="Stop this many seconds into the data."),
+) -> None:
+    """Stream a data set through the causal navigator: one CSV line per epoch, flushed."""
+    from . import api
+    from .navigation.stream import stream as run_stream
+
+    if method not in ("fusion", "gnss", "ukf"):
+        raise PgnssError(f"--method must be fusion, gnss or ukf, not {method!r}")
+    if not (speed > 0 and math.isfinite(speed)):
+        raise PgnssError(f"--speed must be a positive number, not {speed}")
+    ds = api.load_dataset(config)
+    nav = api.ukf(ds) if method == "ukf" else api.navigator(ds, method)
+    t_end = None if until is None else ds.gnss().events[0].t_s + until
+    events = ds.events(t_end_s=t_end)
+    if out == "-":
+        n = run_stream(nav, events, sys.stdout, realtime, smoothed, speed)
+    else:  # written line by line, as a log: ``tail -f`` follows it
+        try:
+            f = open(out, "w", newline="\n")
+        except OSError as exc:
+            raise PgnssError(f"{out}: cannot write ({exc.strerror})") from None
+        with f:
+            n = run_stream(nav, events, f, realtime, smoothed, speed)
+    typer.echo(f"{method}: {n} estimates", err=True)
+
+
+@app.command()
 def calibrate(
     configs: Optional[list[Path]] = typer.Argument(None, help="Run configurations with LiDAR, city model "
                                                    "and ground truth, pooled (default: the two "
@@ -202,10 +239,44 @@ def calibrate(
     typer.echo(f"wrote {out} (fusion runs in {run_dir})")
 
 
+class PlainProgress:
+    """Progress as plain lines for logs (CI, ``nohup``, a notebook cell): one line when a stage
+    starts and every ~10 % of it, with the elapsed and the estimated remaining time, flushed."""
+
+    def __init__(self, stream=None, names: dict[str, str] | None = None, step: float = 0.1) -> None:
+        self.stream = stream or sys.stderr
+        self.names = names or {}
+        self.step = step
+        self.stage: str | None = None
+        self.t0 = time.perf_counter()
+        self.t_stage = self.t0
+        self.next = 0.0
+
+    def __call__(self, stage: str, frac: float) -> None:
+        now = time.perf_counter()
+        if stage != self.stage:
+            self.stage, self.t_stage, self.next = stage, now, self.step
+            self._line(f"{self.names.get(stage, stage)}: started")
+            return
+        if frac >= self.next - 1e-9 and frac > 0:
+            el = now - self.t_stage
+            eta = el * (1.0 - frac) / frac
+            self._line(f"{self.names.get(stage, stage)}: {100 * frac:3.0f} %  elapsed {el:6.1f} s"
+                       f"  remaining ~{eta:6.1f} s")
+            while self.next <= frac + 1e-9:
+                self.next += self.step
+
+    def _line(self, text: str) -> None:
+        print(f"[{time.perf_counter() - self.t0:7.1f} s] {text}", file=self.stream, flush=True)
+
+
 def _with_progress(work, quiet: bool, stages: dict[str, str]):
-    """Run ``work(callback)`` with one rich progress bar per stage."""
-    if quiet or not sys.stderr.isatty():
+    """Run ``work(callback)`` with one rich progress bar per stage on a terminal, plain lines
+    (``PlainProgress``) elsewhere; ``quiet``: nothing."""
+    if quiet:
         return work(lambda stage, frac: None)
+    if not sys.stderr.isatty():
+        return work(PlainProgress(sys.stderr, stages))
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(TextColumn("{task.description:<20}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),

@@ -22,7 +22,7 @@ from .factors.imu import ImuNoise
 from .factors.robust import Kernel
 from .lidar.features import FeatureSettings
 from .lidar.odometry import OdometrySettings
-from .sim.scenario import CONFIG_DIR, load_yaml_model
+from .sim.scenario import CONFIG_DIR, builtin_or_path, load_yaml_model
 
 
 class DatasetKind(str, Enum):
@@ -204,7 +204,7 @@ def load_run_config(path: str | Path | None) -> RunConfig:
         cfg = RunConfig()
         cfg.dataset.scenario = CONFIG_DIR / "urban_canyon.yaml"
         return cfg
-    p = Path(path)
+    p = builtin_or_path(path)
     cfg = load_yaml_model(p, RunConfig, "run configuration")
     base = p.resolve().parent
     ds = cfg.dataset

@@ -51,6 +51,9 @@ class MatchSettings(BaseModel):
     scan_voxel_m: float = 0.8
     max_correspondence_m: tuple[float, ...] = (4.0, 1.6, 0.8)
     iterations: int = 15
+    # ICP stops when fitness and RMSE change by less than this (relative): on the built-in canyon
+    # 1e-4 matches as often and as well as running the 15 iterations out, in 2/3 of the time
+    relative_change: float = 1e-4
     tukey_k_m: float = 0.5
     min_fitness: float = 0.35
     max_rmse_ratio: float = 0.65  # inlier RMSE / final correspondence distance
@@ -180,7 +183,8 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
     for dist in s.max_correspondence_m:
         est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=max(s.tukey_k_m, 0.5 * dist)))
         res = reg.registration_icp(src, tgt, dist, T, est,
-                                   reg.ICPConvergenceCriteria(max_iteration=s.iterations))
+                                   reg.ICPConvergenceCriteria(relative_fitness=s.relative_change, relative_rmse=s.relative_change,
+                                                              max_iteration=s.iterations))
         T = np.asarray(res.transformation)
     fitness, rmse = float(res.fitness), float(res.inlier_rmse)
     jump = float(np.linalg.norm(T[:2, 3] - T0[:2, 3]))

@@ -10,13 +10,16 @@ epoch times and turned into body-frame relative poses through the LiDAR extrinsi
 Frames that cannot be used (empty, NaN-only, too few points in range) are skipped with a reason.
 An epoch pair whose interval is not covered by registered frames, or contains a gap longer than
 ``max_gap_s``, gets no relative pose: the motion model bridges it, never a made-up pose.
+
+:class:`KissIcpOdometry` registers frames one at a time as they arrive (the navigator's live
+path); :func:`run_kiss_icp` runs it over a sequence. Both fill the same :class:`FramePoses`.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Iterable
 
 import gtsam
@@ -42,7 +45,11 @@ class OdometrySettings(BaseModel):
 
     max_range_m: float = 100.0
     min_range_m: float = 1.0
-    voxel_size_m: float | None = None  # None: KISS-ICP's default (max range / 100)
+    # KISS-ICP's default is max range / 100 (1 m here); 1.5 m registers a frame in 18 instead of
+    # 30 ms on the built-in canyon with the same per-frame translation error (median 1.4 cm,
+    # p95 5 cm against truth over 20 s; net distance error 0.73 vs 0.59 m over 124 m).
+    # None: KISS-ICP's default.
+    voxel_size_m: float | None = 1.5
     deskew: bool = True
     min_points: int = 500
     max_gap_s: float = 0.5
@@ -52,52 +59,78 @@ class OdometrySettings(BaseModel):
     rot_per_m: float = 1e-3
 
 
-@dataclass
 class FramePoses:
-    """KISS-ICP poses of the registered frames.
+    """KISS-ICP poses of the registered frames, growing frame by frame.
 
     Attributes
     ----------
     t_s : (n,) GPS seconds each pose refers to (mid-sweep when deskewed)
     T_odom_lidar : (n, 4, 4) LiDAR pose in the odometry frame (the first frame's LiDAR frame)
-    skipped : reasons for frames not registered
-    kept : GNSS-epoch index -> deskewed points (m, 3) float32 of the frame nearest to that epoch,
-        in the LiDAR frame (for scan-to-model matching)
-    kept_ring : GNSS-epoch index -> ring index of each kept point (None when the frame has no
-        ``ring`` field: features then find the scan lines themselves)
-    seconds_per_frame : mean registration time
+    skipped : reasons for frames not registered;  seconds_per_frame : mean registration time
     """
 
-    t_s: np.ndarray
-    T_odom_lidar: np.ndarray
-    skipped: list[str] = field(default_factory=list)
-    kept: dict[int, np.ndarray] = field(default_factory=dict)
-    kept_ring: dict[int, np.ndarray | None] = field(default_factory=dict)
-    kept_t_s: dict[int, float] = field(default_factory=dict)
-    seconds_per_frame: float = float("nan")
+    def __init__(self, t_s: np.ndarray | None = None, T_odom_lidar: np.ndarray | None = None,
+                 skipped: list[str] | None = None, seconds_per_frame: float = float("nan")) -> None:
+        t = np.zeros(0) if t_s is None else np.asarray(t_s, float)
+        T = np.zeros((0, 4, 4)) if T_odom_lidar is None else np.asarray(T_odom_lidar, float).reshape(-1, 4, 4)
+        self._t, self._T, self._n = t.copy(), T.copy(), int(t.size)
+        self.skipped = list(skipped or [])
+        self.seconds_per_frame = seconds_per_frame
 
     def __len__(self) -> int:
-        return int(self.t_s.size)
+        return self._n
 
-    def pose_at(self, t_s: float) -> np.ndarray | None:
-        """(4, 4) T_odom_lidar interpolated on SE(3) at ``t_s``; None outside the registered span."""
-        if len(self) == 0 or t_s < self.t_s[0] or t_s > self.t_s[-1]:
+    @property
+    def t_s(self) -> np.ndarray:
+        return self._t[: self._n]
+
+    @property
+    def T_odom_lidar(self) -> np.ndarray:
+        return self._T[: self._n]
+
+    def append(self, t_s: float, T: np.ndarray) -> None:
+        if self._n == self._t.size:  # amortised growth: a live run appends 10 poses a second
+            cap = max(64, 2 * self._n)
+            t, TT = np.zeros(cap), np.zeros((cap, 4, 4))
+            t[: self._n], TT[: self._n] = self._t[: self._n], self._T[: self._n]
+            self._t, self._T = t, TT
+        self._t[self._n], self._T[self._n] = t_s, T
+        self._n += 1
+
+    def pose_at(self, t_s: float, max_extrapolation_s: float = 0.0, n: int | None = None) -> np.ndarray | None:
+        """(4, 4) T_odom_lidar interpolated on SE(3) at ``t_s`` from the first ``n`` poses (all by
+        default); None outside their span, except up to ``max_extrapolation_s`` after the last
+        (at the last two poses' rate)."""
+        n = self._n if n is None else n
+        if n == 0:
             return None
-        j = int(np.searchsorted(self.t_s, t_s))
-        if j == 0 or self.t_s[j] == t_s:
-            return self.T_odom_lidar[j]
-        t0, t1 = self.t_s[j - 1], self.t_s[j]
-        a = gtsam.Pose3(self.T_odom_lidar[j - 1])
-        b = gtsam.Pose3(self.T_odom_lidar[j])
-        return a.compose(gtsam.Pose3.Expmap(gtsam.Pose3.Logmap(a.between(b)) * ((t_s - t0) / (t1 - t0)))).matrix()
+        t = self._t[:n]
+        if t_s < t[0] - 1e-9:
+            return None
+        if t_s > t[-1]:
+            if t_s - t[-1] <= 1e-9:
+                return self._T[n - 1]
+            if t_s - t[-1] > max_extrapolation_s + 1e-9 or n < 2:
+                return None
+            a, b = gtsam.Pose3(self._T[n - 2]), gtsam.Pose3(self._T[n - 1])
+            u = (t_s - t[-1]) / max(t[-1] - t[-2], 1e-6)
+            return b.compose(gtsam.Pose3.Expmap(gtsam.Pose3.Logmap(a.between(b)) * u)).matrix()
+        j = int(np.searchsorted(t, t_s))
+        if j == 0 or t[j] == t_s:
+            return self._T[j]
+        a, b = gtsam.Pose3(self._T[j - 1]), gtsam.Pose3(self._T[j])
+        u = (t_s - t[j - 1]) / (t[j] - t[j - 1])
+        return a.compose(gtsam.Pose3.Expmap(gtsam.Pose3.Logmap(a.between(b)) * u)).matrix()
 
-    def max_gap_between(self, t0_s: float, t1_s: float) -> float:
+    def max_gap_between(self, t0_s: float, t1_s: float, n: int | None = None) -> float:
         """Longest interval without a registered frame inside [t0, t1] (inf when not covered)."""
-        if len(self) == 0 or t0_s < self.t_s[0] or t1_s > self.t_s[-1]:
+        n = self._n if n is None else n
+        t = self._t[:n]
+        if n == 0 or t0_s < t[0] - 1e-9 or t1_s > t[-1] + 1e-9:
             return float("inf")
-        i0 = max(int(np.searchsorted(self.t_s, t0_s)) - 1, 0)
-        i1 = min(int(np.searchsorted(self.t_s, t1_s)), len(self) - 1)
-        return float(np.max(np.diff(self.t_s[i0:i1 + 1]))) if i1 > i0 else 0.0
+        i0 = max(int(np.searchsorted(t, t0_s)) - 1, 0)
+        i1 = min(int(np.searchsorted(t, t1_s)), n - 1)
+        return float(np.max(np.diff(t[i0:i1 + 1]))) if i1 > i0 else 0.0
 
 
 @dataclass
@@ -110,77 +143,25 @@ class RelativePose:
     covariance_6x6: np.ndarray
 
 
-def run_kiss_icp(frames: Iterable[PointCloudFrame], settings: OdometrySettings | None = None,
-                 keep_near_s: np.ndarray | None = None, keep_within_s: float = 0.06,
-                 progress: Callable[[float], None] | None = None, n_expected: int | None = None) -> FramePoses:
-    """Register frames with KISS-ICP.
-
-    Parameters
-    ----------
-    frames : time-ordered frames (any source of :mod:`pgnss_graph.datasets`)
-    keep_near_s : (m,) GPS times (GNSS epochs); the frame nearest to each, within
-        ``keep_within_s``, is kept deskewed for scan matching
-    """
-    from kiss_icp.config import load_config
-    from kiss_icp.kiss_icp import KissICP
-
-    s = settings or OdometrySettings()
-    cfg = load_config(None)
-    cfg.data.max_range, cfg.data.min_range, cfg.data.deskew = s.max_range_m, s.min_range_m, s.deskew
-    if s.voxel_size_m is not None:
-        cfg.mapping.voxel_size = s.voxel_size_m
-    elif cfg.mapping.voxel_size is None:
-        cfg.mapping.voxel_size = s.max_range_m / 100.0
-    odo = KissICP(cfg)
-    ts, poses, skipped = [], [], []
-    kept, kept_ring, kept_t = {}, {}, {}
-    keep = np.asarray(keep_near_s, float) if keep_near_s is not None else np.zeros(0)
-    best_dt = np.full(keep.size, np.inf)
-    t_reg = 0.0
-    for n, fr in enumerate(frames):
-        pts = np.asarray(fr.points, float)
-        ok = np.isfinite(pts).all(axis=1)
-        rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)
-        ok &= (rng >= s.min_range_m) & (rng <= s.max_range_m)
-        t_stamp = unix_ns_to_gps(fr.stamp_ns)
-        if ok.sum() < s.min_points:
-            skipped.append(f"frame {n} (t={t_stamp:.2f}): {int(ok.sum())} usable points "
-                           f"(< {s.min_points}); not registered")
-            continue
-        pts = pts[ok]
-        if fr.time_s is not None and s.deskew:
-            tt = np.asarray(fr.time_s, float)[ok]
-            t_ref = t_stamp + 0.5 * (float(tt.min()) + float(tt.max()))
-        else:
-            tt = np.zeros(0)
-            t_ref = t_stamp
-        if ts and t_ref <= ts[-1]:
-            skipped.append(f"frame {n} (t={t_ref:.3f}): time stamp not after the previous frame")
-            continue
-        t0 = time.perf_counter()
-        deskewed, _ = odo.register_frame(pts, tt)
-        t_reg += time.perf_counter() - t0
-        ts.append(t_ref)
-        poses.append(odo.last_pose.copy())
-        if keep.size:
-            dt = np.abs(keep - t_ref)
-            better = (dt < best_dt) & (dt <= keep_within_s)
-            for k in np.nonzero(better)[0]:
-                kept[int(k)] = np.asarray(deskewed, np.float32)
-                names = fr.fields.dtype.names or ()
-                # KISS-ICP keeps the order of the points it gets (the range filter above is its own)
-                kept_ring[int(k)] = (np.asarray(fr.fields["ring"])[ok] if "ring" in names
-                                     and len(deskewed) == int(ok.sum()) else None)
-                kept_t[int(k)] = t_ref
-                best_dt[k] = dt[k]
-        if progress is not None and n_expected:
-            progress(min(n / n_expected, 1.0))
-    for line in skipped[:5]:
-        log.warning("odometry: %s", line)
-    if len(skipped) > 5:
-        log.warning("odometry: ... %d more frames skipped", len(skipped) - 5)
-    return FramePoses(np.array(ts, float), np.array(poses, float).reshape(-1, 4, 4), skipped, kept,
-                      kept_ring, kept_t, t_reg / max(len(ts), 1))
+def relative_pose(fp: FramePoses, T_body_lidar: gtsam.Pose3, k_prev: int, t_prev_s: float, k: int, t_s: float,
+                  settings: OdometrySettings, max_extrapolation_s: float = 0.0,
+                  n: int | None = None) -> RelativePose | None:
+    """The body motion from ``t_prev_s`` to ``t_s`` by the first ``n`` registered frames,
+    T_bi_bj = T_body_lidar T_odom_lidar(t_i)^-1 T_odom_lidar(t_j) T_body_lidar^-1, with its
+    covariance; None when they do not cover the interval without a gap over ``max_gap_s``."""
+    A = fp.pose_at(t_prev_s, max_extrapolation_s, n)
+    B = fp.pose_at(t_s, max_extrapolation_s, n)
+    if A is None or B is None:
+        return None
+    t_last = fp.t_s[(n if n is not None else len(fp)) - 1]
+    if fp.max_gap_between(t_prev_s, min(t_s, t_last), n) > settings.max_gap_s:
+        return None
+    inv = T_body_lidar.inverse()
+    rel = gtsam.Pose3(A).compose(inv).between(gtsam.Pose3(B).compose(inv))
+    d = float(np.linalg.norm(rel.translation()))
+    sr = settings.rot_floor_rad + settings.rot_per_m * d
+    st = settings.trans_floor_m + settings.trans_per_m * d
+    return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2)
 
 
 def relative_poses(fp: FramePoses, epoch_t_s: np.ndarray, R_body_lidar: np.ndarray,
@@ -188,22 +169,82 @@ def relative_poses(fp: FramePoses, epoch_t_s: np.ndarray, R_body_lidar: np.ndarr
     """Relative body poses between consecutive epochs covered by registered frames."""
     s = settings or OdometrySettings()
     T_bl = gtsam.Pose3(gtsam.Rot3(np.asarray(R_body_lidar, float)), gtsam.Point3(*np.asarray(t_body_lidar_m, float)))
+    t = np.asarray(epoch_t_s, float)
     out = []
-    prev = None
-    for k, t in enumerate(np.asarray(epoch_t_s, float)):
-        T = fp.pose_at(float(t))
-        if T is None:
-            prev = None
-            continue
-        T_ob = gtsam.Pose3(T).compose(T_bl.inverse())
-        if prev is not None and fp.max_gap_between(prev[1], float(t)) <= s.max_gap_s:
-            rel = prev[2].between(T_ob)
-            d = float(np.linalg.norm(rel.translation()))
-            sr = s.rot_floor_rad + s.rot_per_m * d
-            st = s.trans_floor_m + s.trans_per_m * d
-            out.append(RelativePose(prev[0], k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2))
-        prev = (k, float(t), T_ob)
+    for k in range(1, t.size):
+        r = relative_pose(fp, T_bl, k - 1, float(t[k - 1]), k, float(t[k]), s)
+        if r is not None:
+            out.append(r)
     return out
 
 
-__all__ = ["OdometrySettings", "FramePoses", "RelativePose", "run_kiss_icp", "relative_poses"]
+class KissIcpOdometry:
+    """KISS-ICP registering frames one by one as they arrive.
+
+    ``register(frame, index)`` returns the deskewed points (float32, LiDAR frame, the input's
+    order) and the ring index of each (None when the frame has none), or None for a frame it
+    skips (the reason joins ``poses.skipped``)."""
+
+    def __init__(self, settings: OdometrySettings | None = None) -> None:
+        from kiss_icp.config import load_config
+        from kiss_icp.kiss_icp import KissICP
+
+        s = self.s = settings or OdometrySettings()
+        cfg = load_config(None)
+        cfg.data.max_range, cfg.data.min_range, cfg.data.deskew = s.max_range_m, s.min_range_m, s.deskew
+        if s.voxel_size_m is not None:
+            cfg.mapping.voxel_size = s.voxel_size_m
+        elif cfg.mapping.voxel_size is None:
+            cfg.mapping.voxel_size = s.max_range_m / 100.0
+        self._icp = KissICP(cfg)
+        self.poses = FramePoses()
+        self._seconds: list[float] = []
+
+    def register(self, fr: PointCloudFrame, index: int) -> tuple[np.ndarray, np.ndarray | None] | None:
+        s = self.s
+        pts = np.asarray(fr.points, float)
+        ok = np.isfinite(pts).all(axis=1)
+        rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)
+        ok &= (rng >= s.min_range_m) & (rng <= s.max_range_m)
+        t_stamp = unix_ns_to_gps(fr.stamp_ns)
+        if ok.sum() < s.min_points:
+            self._skip(f"frame {index} (t={t_stamp:.2f}): {int(ok.sum())} usable points (< {s.min_points}); "
+                       "not registered")
+            return None
+        kept = pts[ok]
+        if fr.time_s is not None and s.deskew:
+            tt = np.asarray(fr.time_s, float)[ok]
+            t_ref = t_stamp + 0.5 * (float(tt.min()) + float(tt.max()))
+        else:
+            tt = np.zeros(0)
+            t_ref = t_stamp
+        if len(self.poses) and t_ref <= self.poses.t_s[-1]:
+            self._skip(f"frame {index} (t={t_ref:.3f}): time stamp not after the previous frame")
+            return None
+        t0 = time.perf_counter()
+        deskewed, _ = self._icp.register_frame(kept, tt)
+        self._seconds.append(time.perf_counter() - t0)
+        self.poses.append(t_ref, self._icp.last_pose.copy())
+        self.poses.seconds_per_frame = float(np.mean(self._seconds))
+        names = fr.fields.dtype.names or ()
+        ring = np.asarray(fr.fields["ring"])[ok] if "ring" in names and len(deskewed) == len(kept) else None
+        return np.asarray(deskewed, np.float32), ring
+
+    def _skip(self, why: str) -> None:
+        self.poses.skipped.append(why)
+        log.warning("odometry: %s", why)
+
+
+def run_kiss_icp(frames: Iterable[PointCloudFrame], settings: OdometrySettings | None = None,
+                 progress: Callable[[float], None] | None = None, n_expected: int | None = None) -> FramePoses:
+    """Register a sequence of frames with KISS-ICP (:class:`KissIcpOdometry` over each)."""
+    odo = KissIcpOdometry(settings)
+    for n, fr in enumerate(frames):
+        odo.register(fr, n)
+        if progress is not None and n_expected:
+            progress(min(n / n_expected, 1.0))
+    return odo.poses
+
+
+__all__ = ["OdometrySettings", "FramePoses", "RelativePose", "KissIcpOdometry", "run_kiss_icp", "relative_pose",
+           "relative_poses"]

@@ -22,7 +22,6 @@ model from a pose guess (that part depends on the estimate, so each estimator ru
 
 from __future__ import annotations
 
-import logging
 import time
 from dataclasses import dataclass, field
 
@@ -33,10 +32,8 @@ from ..citymodel.calibration import MatchCovarianceModel
 from ..citymodel.footprints import Footprint
 from ..citymodel.scan_matching import MatchSettings, ModelCloud, match_scan
 from ..lidar.features import FeatureSettings, Features, extract_features
-from ..lidar.odometry import OdometrySettings, RelativePose
+from ..lidar.odometry import FramePoses, KissIcpOdometry, OdometrySettings, RelativePose, relative_pose
 from .events import LidarEvent
-
-log = logging.getLogger("pgnss_graph.lidar")
 
 #: frames stamped this little after an epoch count as at the epoch (float stamps from ns)
 STAMP_TOLERANCE_S = 1e-6
@@ -71,64 +68,6 @@ class LidarProducts:
     scan: bool = True
 
 
-class _PoseTable:
-    """Growing table of (time, T_odom_lidar) with SE(3) interpolation."""
-
-    def __init__(self) -> None:
-        self.t = np.zeros(0)
-        self.T = np.zeros((0, 4, 4))
-        self._n = 0
-
-    def __len__(self) -> int:
-        return self._n
-
-    def append(self, t_s: float, T: np.ndarray) -> None:
-        if self._n == self.t.size:
-            cap = max(64, 2 * self._n)
-            t = np.zeros(cap)
-            TT = np.zeros((cap, 4, 4))
-            t[: self._n], TT[: self._n] = self.t[: self._n], self.T[: self._n]
-            self.t, self.T = t, TT
-        self.t[self._n], self.T[self._n] = t_s, T
-        self._n += 1
-
-    def times(self) -> np.ndarray:
-        return self.t[: self._n]
-
-    def pose_at(self, t_s: float, max_extrapolation_s: float = 0.0, n: int | None = None) -> np.ndarray | None:
-        """(4, 4) pose at ``t_s`` from the first ``n`` entries; None outside their span (beyond
-        ``max_extrapolation_s`` after the last, at the last two entries' rate)."""
-        n = self._n if n is None else n
-        if n == 0:
-            return None
-        t = self.t[:n]
-        if t_s < t[0] - 1e-9:
-            return None
-        if t_s > t[-1]:
-            if t_s - t[-1] > max_extrapolation_s + 1e-9 or n < 2:
-                return None if t_s - t[-1] > 1e-9 else self.T[n - 1]
-            a, b = gtsam.Pose3(self.T[n - 2]), gtsam.Pose3(self.T[n - 1])
-            u = (t_s - t[-1]) / max(t[-1] - t[-2], 1e-6)
-            return b.compose(gtsam.Pose3.Expmap(gtsam.Pose3.Logmap(a.between(b)) * u)).matrix()
-        j = int(np.searchsorted(t, t_s))
-        if t[j] == t_s or j == 0:
-            return self.T[j]
-        a, b = gtsam.Pose3(self.T[j - 1]), gtsam.Pose3(self.T[j])
-        u = (t_s - t[j - 1]) / (t[j] - t[j - 1])
-        return a.compose(gtsam.Pose3.Expmap(gtsam.Pose3.Logmap(a.between(b)) * u)).matrix()
-
-    def max_gap_between(self, t0_s: float, t1_s: float, n: int | None = None) -> float:
-        """Longest interval without an entry inside [t0, t1]."""
-        n = self._n if n is None else n
-        t = self.t[:n]
-        if n == 0 or t0_s < t[0] - 1e-9:
-            return float("inf")
-        i0 = max(int(np.searchsorted(t, t0_s)) - 1, 0)
-        i1 = min(int(np.searchsorted(t, t1_s)), n - 1)
-        pts = np.concatenate([t[i0:i1 + 1], [max(t1_s, t[i1]) if t1_s > t[-1] else t[i1]]])
-        return float(np.max(np.diff(pts))) if pts.size > 1 else 0.0
-
-
 class _LidarBase:
     """Shared queries of the live and the recorded LiDAR (odometry poses, relative poses)."""
 
@@ -136,7 +75,7 @@ class _LidarBase:
         self.T_body_lidar = np.asarray(T_body_lidar, float)
         self._T_bl = gtsam.Pose3(self.T_body_lidar)
         self.s = settings or OdometrySettings()
-        self.poses = _PoseTable()
+        self.poses = FramePoses()
         self.max_extrapolation_s = 0.1
 
     def _n(self) -> int:
@@ -150,16 +89,10 @@ class _LidarBase:
     def relative(self, k_prev: int, t_prev_s: float, k: int, t_s: float) -> RelativePose | None:
         """Relative body pose from epoch time ``t_prev_s`` to ``t_s`` with its covariance, or None
         when the registered frames do not cover the interval without a gap over ``max_gap_s``."""
-        a, b = self.body_pose(t_prev_s), self.body_pose(t_s)
-        if a is None or b is None:
+        if self._n() == 0:
             return None
-        if self.poses.max_gap_between(t_prev_s, t_s, self._n()) > self.s.max_gap_s:
-            return None
-        rel = a.between(b)
-        d = float(np.linalg.norm(rel.translation()))
-        sr = self.s.rot_floor_rad + self.s.rot_per_m * d
-        st = self.s.trans_floor_m + self.s.trans_per_m * d
-        return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2)
+        return relative_pose(self.poses, self._T_bl, k_prev, t_prev_s, k, t_s, self.s,
+                             self.max_extrapolation_s, self._n())
 
     def epoch_to_frame(self, t_epoch_s: float, t_frame_s: float) -> np.ndarray | None:
         """(4, 4) LiDAR motion from the epoch time to the frame's reference time (odometry);
@@ -189,24 +122,13 @@ class LiveLidar(_LidarBase):
                  perception_configs: tuple | None = None, max_frame_age_s: float = 0.2,
                  odometry: bool = True) -> None:
         super().__init__(T_body_lidar, settings)
-        from kiss_icp.config import load_config
-        from kiss_icp.kiss_icp import KissICP
-
-        s = self.s
         self.products = products or LidarProducts()
         self.feature_settings = feature_settings or FeatureSettings()
         self.perception_configs = perception_configs
         self.max_frame_age_s = max_frame_age_s
-        self.odometry = odometry
-        cfg = load_config(None)
-        cfg.data.max_range, cfg.data.min_range, cfg.data.deskew = s.max_range_m, s.min_range_m, s.deskew
-        if s.voxel_size_m is not None:
-            cfg.mapping.voxel_size = s.voxel_size_m
-        elif cfg.mapping.voxel_size is None:
-            cfg.mapping.voxel_size = s.max_range_m / 100.0
-        self._icp = KissICP(cfg) if odometry else None
-        self.skipped: list[str] = []
-        self.registration_s: list[float] = []
+        self._odo = KissIcpOdometry(self.s) if odometry else None
+        if self._odo is not None:
+            self.poses = self._odo.poses
         self._latest: tuple | None = None  # (index, stamp_s, t_ref_s, raw points, deskewed, ring)
         self._products: dict[int, LidarEpoch] = {}
         self.keep_all = False  # keep every epoch's products (recording), not only the newest
@@ -214,43 +136,27 @@ class LiveLidar(_LidarBase):
         self.frame_index: list[int] = []  # source index of each registered frame
         self.frame_stamp_s: list[float] = []
 
+    @property
+    def skipped(self) -> list[str]:
+        return self.poses.skipped
+
     def on_frame(self, ev: LidarEvent) -> None:
         fr = ev.frame
-        s = self.s
-        pts = np.asarray(fr.points, float)
-        ok = np.isfinite(pts).all(axis=1)
-        rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)
-        ok &= (rng >= s.min_range_m) & (rng <= s.max_range_m)
-        t_stamp = float(ev.t_s)
-        if ok.sum() < s.min_points:
-            self.skipped.append(f"frame {ev.index} (t={t_stamp:.2f}): {int(ok.sum())} usable points "
-                                f"(< {s.min_points}); not registered")
-            return
-        kept = pts[ok]
-        if fr.time_s is not None and s.deskew:
-            tt = np.asarray(fr.time_s, float)[ok]
-            t_ref = t_stamp + 0.5 * (float(tt.min()) + float(tt.max()))
-        else:
-            tt = np.zeros(0)
-            t_ref = t_stamp
-        if len(self.poses) and t_ref <= self.poses.times()[-1]:
-            self.skipped.append(f"frame {ev.index} (t={t_ref:.3f}): time stamp not after the previous frame")
-            return
-        names = fr.fields.dtype.names or ()
-        ring = np.asarray(fr.fields["ring"])[ok] if "ring" in names else None
-        if self._icp is not None:
-            t0 = time.perf_counter()
-            deskewed, _ = self._icp.register_frame(kept, tt)
-            self.registration_s.append(time.perf_counter() - t0)
-            self.poses.append(t_ref, self._icp.last_pose.copy())
-            if len(deskewed) != len(kept):  # KISS-ICP keeps the order of the points it gets
-                ring = None
-        else:
-            deskewed = kept
+        if self._odo is not None:
+            got = self._odo.register(fr, ev.index)
+            if got is None:
+                return
+            deskewed, ring = got
+            t_ref = float(self.poses.t_s[-1])
+        else:  # no odometry: the raw frame, at its stamp
+            deskewed = np.asarray(fr.points, np.float32)
+            names = fr.fields.dtype.names or ()
+            ring = np.asarray(fr.fields["ring"]) if "ring" in names else None
+            t_ref = float(ev.t_s)
             self.poses.append(t_ref, np.eye(4))
         self.frame_index.append(int(ev.index))
-        self.frame_stamp_s.append(t_stamp)
-        self._latest = (int(ev.index), t_stamp, t_ref, pts, np.asarray(deskewed, np.float32), ring)
+        self.frame_stamp_s.append(float(ev.t_s))
+        self._latest = (int(ev.index), float(ev.t_s), t_ref, np.asarray(fr.points, float), deskewed, ring)
 
     def at_epoch(self, t_s: float) -> LidarEpoch | None:
         """Products of the newest registered frame stamped at or before ``t_s`` (None if none
@@ -284,7 +190,7 @@ class LiveLidar(_LidarBase):
 
     @property
     def seconds_per_frame(self) -> float:
-        return float(np.mean(self.registration_s)) if self.registration_s else float("nan")
+        return self.poses.seconds_per_frame
 
 
 @dataclass
@@ -331,7 +237,7 @@ class LidarRecording:
         while e < t_ep.size:
             live.at_epoch(float(t_ep[e]))
             e += 1
-        return cls(live.poses.times().copy(), live.poses.T[: len(live.poses)].copy(),
+        return cls(live.poses.t_s.copy(), live.poses.T_odom_lidar.copy(),
                    np.array(live.frame_index, int), np.array(live.frame_stamp_s, float),
                    dict(live.all_products), list(live.skipped),
                    live.seconds_per_frame, t_prod / max(t_ep.size, 1))
@@ -349,8 +255,7 @@ class RecordedLidar(_LidarBase):
                  max_frame_age_s: float = 0.2) -> None:
         super().__init__(T_body_lidar, settings)
         self.rec = rec
-        for t, T in zip(rec.t_ref_s, rec.T_odom_lidar):
-            self.poses.append(float(t), T)
+        self.poses = FramePoses(rec.t_ref_s, rec.T_odom_lidar)
         self._seen = 0  # registered frames whose events have arrived
         self._last: tuple[int, float] | None = None  # (index, stamp) of the newest registered frame seen
         self.max_frame_age_s = max_frame_age_s

@@ -110,6 +110,7 @@ class Navigator:
         self.name = name
         self.lidar = lidar
         fps = list(footprints or [])
+        self.footprints = fps
         g = settings.graph
         self.imu = ImuStream.empty()
         use_imu = settings.imu

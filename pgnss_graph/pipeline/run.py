@@ -11,7 +11,7 @@ code 1).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -34,6 +34,7 @@ class RunResult:
     errors: dict[str, str]
     metrics: dict
     stages: Stages
+    match_errors: dict = field(default_factory=dict)  # per method: city-model match errors vs truth
 
     @property
     def complete(self) -> bool:
@@ -96,8 +97,9 @@ class RunPipeline:
                 if Method.FUSION_BATCH in want:
                     self._try(st, ["fusion_batch"], lambda: {"fusion_batch": st.batch("fusion")})
         self.progress("writing the run folder", 0.0)
-        stats, metrics = RunOutputs(st, self.out).write()
-        return RunResult(self.out, stats, st.errors, metrics, st)
+        outputs = RunOutputs(st, self.out)
+        stats, metrics = outputs.write()
+        return RunResult(self.out, stats, st.errors, metrics, st, outputs.match_errors)
 
     @staticmethod
     def _online(st: Stages, kind: str, keep: bool = True) -> dict:

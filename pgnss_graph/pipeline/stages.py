@@ -281,10 +281,10 @@ class Stages:
         self.progress(name, 0.0)
         b = OfflineBatch(nav, name)
         if kind == "fusion":
-            est = b.solve(self.data.footprints, passes=self.cfg.fusion.batch_passes, redecide=True, rematch=True,
+            est = b.solve(nav.footprints, passes=self.cfg.fusion.batch_passes, redecide=True, rematch=True,
                           progress=lambda x: self.progress(name, x))
         else:
-            est = b.solve(self.data.footprints, passes=1 if nav.lidar is not None else 0, redecide=True,
+            est = b.solve(nav.footprints, passes=1 if nav.lidar is not None else 0, redecide=True,
                           progress=lambda x: self.progress(name, x))
         self.navigators[name] = b
         return est

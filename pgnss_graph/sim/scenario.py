@@ -16,7 +16,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ..errors import ConfigError
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+#: the built-in scenarios and run configurations, shipped with the package
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
 
 class _Model(BaseModel):
@@ -249,11 +250,23 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     ConfigError
         the file is missing or not YAML, or a key is unknown or has an invalid value.
     """
-    p = Path(path) if path is not None else CONFIG_DIR / "urban_canyon.yaml"
+    p = builtin_or_path(path) if path is not None else CONFIG_DIR / "urban_canyon.yaml"
     sc = load_yaml_model(p, Scenario, "scenario file")
     if sc.city.footprints_file is not None and not sc.city.footprints_file.is_absolute():
         sc.city.footprints_file = (p.parent / sc.city.footprints_file).resolve()
     return sc
+
+
+def builtin_or_path(path: str | Path) -> Path:
+    """``path`` if it exists, else the built-in configuration of that name (``short_test``,
+    ``run_heldout_canyon.yaml``), else ``path`` (whose loading then reports it missing)."""
+    p = Path(path)
+    if p.exists() or p.parent != Path("."):
+        return p
+    for cand in (CONFIG_DIR / p.name, CONFIG_DIR / f"{p.name}.yaml"):
+        if cand.exists():
+            return cand
+    return p
 
 
 def load_yaml_model(path: Path, model: type[BaseModel], what: str):
