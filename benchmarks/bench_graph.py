@@ -48,7 +48,7 @@ def _child(kind: str, n: int, custom: bool) -> dict:
         est = run_fixed_lag(eps, st, FRAME, LEVER_ARM_M, ["G", "C"])
         lat = est.latency_s
     dt = time.perf_counter() - t0
-    err = np.linalg.norm(est.antenna_ecef_m - truth, axis=1)
+    err = np.linalg.norm(est.pos_ecef_m - truth, axis=1)
     out = {"seconds": dt, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "mean_error_m": float(err.mean()), "n_factors": est.info.get("n_factors")}
     if lat is not None:

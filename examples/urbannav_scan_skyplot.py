@@ -18,7 +18,7 @@ import numpy as np
 from pgnss_graph._open3d import open3d
 from pgnss_graph.evaluation.plots import _plt, skyplot
 from pgnss_graph.perception.frontend import detect_walls
-from pgnss_graph.perception.run import EpochView
+from pgnss_graph.perception.skyplot import SkyView
 from pgnss_graph.perception.segmentation import SegmentationConfig
 from pgnss_graph.perception.skyplot import top_edges
 from pgnss_graph.perception.surfaces import SurfaceConfig, as_walls
@@ -44,7 +44,7 @@ def main() -> None:
     walls = as_walls(fw.walls, a.height)
     # The sensor frame is used as a local level frame (x east, y north is assumed for the plot).
     edges = top_edges(walls, np.array([0.0, 0.0, 0.0]))
-    view = EpochView(0.0, edges, np.zeros(0, "<U3"), np.zeros(0), np.zeros(0), np.zeros(0, "<U12"))
+    view = SkyView(edges, np.zeros(0, "<U3"), np.zeros(0), np.zeros(0), np.zeros(0, "<U12"))
     p = skyplot(view, out / "urbannav_scan_skyplot.png",
                 f"UrbanNav HK scan: top edges at {a.height:.0f} m (sensor frame)")
     plt = _plt()

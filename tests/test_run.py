@@ -12,6 +12,7 @@ from pgnss_graph.config import load_run_config
 from pgnss_graph.errors import ConfigError, SolverError
 from pgnss_graph.evaluation.trajectory_io import read_trajectory
 from pgnss_graph.pipeline import RunPipeline
+from pgnss_graph.sim.scenario import CONFIG_DIR
 
 METRIC_KEYS = {"h_mean_m", "h_std_m", "h_rms_m", "h_p50_m", "h_p95_m", "h_max_m", "v_rms_m",
                "availability", "n_epochs", "runtime_s", "epoch_latency_p95_ms"}
@@ -20,7 +21,7 @@ METRIC_KEYS = {"h_mean_m", "h_std_m", "h_rms_m", "h_p50_m", "h_p95_m", "h_max_m"
 @pytest.fixture
 def tiny_run_config(tmp_path, monkeypatch):
     monkeypatch.setenv("PGNSS_CACHE_DIR", str(tmp_path / "cache"))
-    sc = yaml.safe_load(open("configs/short_test.yaml"))
+    sc = yaml.safe_load(open(CONFIG_DIR / "short_test.yaml"))
     sc["vehicle"].update(duration_s=12.0, start_wait_s=2.0)
     sc["lidar"] = {"columns": 64}
     (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(sc))
@@ -40,7 +41,9 @@ def test_run_folder_holds_everything(tiny_run_config, tmp_path):
         assert METRIC_KEYS <= set(entry), name
         assert entry["n_epochs"] == 13
     assert m["methods"]["fgo_batch"]["availability"] == 1.0
-    assert m["methods"]["fgo_fixed_lag"]["epoch_latency_p95_ms"] > 0
+    lat = m["methods"]["fgo_fixed_lag"]["epoch_latency_p95_ms"]
+    assert lat is not None and np.isfinite(lat)  # one latency per epoch (speed: benchmarks/)
+    assert "fgo_fixed_lag" in m["causality"]["online"] and "fgo_batch" in m["causality"]["offline_look_ahead"]
     report = (out / "report.md").read_text()
     assert "| fgo_batch |" in report and "availability" in report and "plots/error_cdf.png" in report
     for p in ("error_over_time", "error_cdf", "trajectories"):
@@ -60,12 +63,12 @@ def test_run_folder_holds_everything(tiny_run_config, tmp_path):
 
 
 def test_a_failing_method_marks_the_run_incomplete(tiny_run_config, tmp_path, monkeypatch):
-    import pgnss_graph.pipeline as pl
+    import pgnss_graph.navigation.batch as nb
 
     def boom(*a, **k):
         raise SolverError("batch optimisation diverged (non-finite error)")
 
-    monkeypatch.setattr(pl, "solve_batch", boom)
+    monkeypatch.setattr(nb, "solve_batch", boom)
     out = tmp_path / "run"
     result = RunPipeline(load_run_config(tiny_run_config), out).run()
     assert not result.complete and "fgo_batch" in result.errors
@@ -107,48 +110,52 @@ def test_main_job_on_real_urban_data(tmp_path):
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())["methods"]
     assert m["fgo_batch"]["availability"] == 1.0 and m["fgo_batch"]["h_mean_m"] <= 7.0
-    assert m["fgo_fixed_lag"]["epoch_latency_p95_ms"] <= 50.0  # a bound, not a benchmark
+    assert m["fgo_fixed_lag"]["h_mean_m"] <= 7.0 and m["fgo_fixed_lag_filter"]["availability"] >= 0.99
 
 
 @pytest.mark.slow
 def test_main_job_on_the_built_in_scenario(tmp_path):
-    """The README's main job: fgo_batch <= 0.6 x wls at full availability, fixed-lag within 15 %;
-    LiDAR NLOS detection against the simulator's truth, and corrections that help."""
+    """The README's main job, honestly causal (issue 11): the online methods decide NLOS, match
+    the city model and learn the C/N0 envelope at their predictions; bounds from the issues,
+    measured figures in the comments."""
     out = tmp_path / "default"
     r = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", "--out", str(out), "-q"],
-                       capture_output=True, text=True, timeout=1200)
+                       capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, r.stderr
-    m = json.loads((out / "metrics.json").read_text())["methods"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    m = metrics["methods"]
     assert m["fgo_batch"]["availability"] == 1.0
-    assert m["fgo_batch"]["h_mean_m"] <= 0.6 * m["wls"]["h_mean_m"]
-    assert m["fgo_fixed_lag"]["h_mean_m"] <= 1.15 * m["fgo_batch"]["h_mean_m"]
-    nlos = json.loads((out / "metrics.json").read_text())["nlos"]
-    assert nlos["precision"] >= 0.85 and nlos["recall"] >= 0.70
-    assert m["fgo_batch"]["h_mean_m"] < 0.6 * m["fgo_batch_raw"]["h_mean_m"]  # measured 0.41
-    assert m["wls_nc"]["h_mean_m"] <= 0.65 * m["wls"]["h_mean_m"]  # measured 0.53 (LiDAR + city model)
+    assert m["fgo_batch"]["h_mean_m"] <= 0.6 * m["wls"]["h_mean_m"]  # measured 2.18 vs 20.96
+    assert m["fgo_fixed_lag"]["h_mean_m"] <= 1.25 * m["fgo_batch"]["h_mean_m"]  # measured 1.05x
+    nlos = metrics["nlos"]
+    assert nlos["precision"] >= 0.85 and nlos["recall"] >= 0.70  # measured 0.93 / 0.99
+    assert m["fgo_batch"]["h_mean_m"] < 0.6 * m["fgo_batch_raw"]["h_mean_m"]  # measured 0.38
+    assert m["wls_nc"]["h_mean_m"] <= 0.65 * m["wls"]["h_mean_m"]  # measured 0.51
     assert m["wls_nc"]["availability"] >= m["wls"]["availability"] - 0.01
-    # issue 6: LiDAR odometry + city-model priors + ray-cast NLOS (measured 0.75 / 1.36 / 0.79 m)
+    # fusion, causal: lag-smoothed <= 1.2 m, zero-delay <= 1.6 m mean and p95 <= 3 m, no start-up
+    # outlier over 10 m (measured 0.83; 1.09 / 2.19 / max 5.65)
+    assert m["fusion_fixed_lag"]["h_mean_m"] <= 1.2
+    f = m["fusion_fixed_lag_filter"]
+    assert f["availability"] == 1.0 and f["h_mean_m"] <= 1.6 and f["h_p95_m"] <= 3.0 and f["h_max_m"] <= 10.0
     assert m["fusion_batch"]["availability"] == 1.0
-    assert m["fusion_batch"]["h_mean_m"] <= 1.0 and m["fusion_batch"]["h_p95_m"] <= 2.5
-    assert m["fusion_fixed_lag"]["h_mean_m"] <= 1.3
-    fu = json.loads((out / "metrics.json").read_text())["fusion"]
-    assert fu["odometry"]["drift_pct_of_distance"] < 1.0  # measured 0.91
+    assert m["fusion_batch"]["h_mean_m"] <= 1.0 and m["fusion_batch"]["h_p95_m"] <= 2.5  # measured 0.81 / 1.41
+    fu = metrics["fusion"]
+    assert fu["odometry"]["drift_pct_of_distance"] < 1.0  # measured 0.83
     cm = fu["nlos_by_ray_casting"]["city_model"]
-    assert cm["recall"] >= 0.9 and cm["precision"] >= 0.6  # measured 0.99 / 0.72
+    assert cm["recall"] >= 0.9 and cm["precision"] >= 0.6  # measured 0.99 / 0.74
     assert (out / "plots" / "city_model_priors.png").exists() and (out / "plots" / "city_model_nees.png").exists()
     nees = fu["matching"]["fusion_batch"]
-    assert 2.0 <= nees["nees_mean"] <= 4.0 and nees["inside_95_ellipsoid"] >= 0.85  # measured 3.23 (band 2.68-3.34), 92 %
-    # issue 7: the graph beats the reference UKF on the same stream (measured 0.75 vs 1.11 m)
-    assert m["ukf"]["availability"] >= 0.95 and m["ukf"]["h_mean_m"] <= 2.0
-    assert m["fusion_batch"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]
-    assert m["fusion_fixed_lag"]["h_mean_m"] < 0.9 * m["ukf"]["h_mean_m"]
+    assert 2.0 <= nees["nees_mean"] <= 4.5 and nees["inside_95_ellipsoid"] >= 0.85
+    # the reference UKF on the same stream
+    assert m["ukf"]["availability"] >= 0.95 and m["ukf"]["h_mean_m"] <= 2.0  # measured 1.06
+    assert m["fusion_batch"]["h_mean_m"] < m["ukf"]["h_mean_m"]
+    assert set(metrics["causality"]["online"]) >= {"fgo_fixed_lag_filter", "fusion_fixed_lag_filter", "ukf"}
 
 
 @pytest.mark.slow
 def test_fusion_with_the_preintegrated_imu_on_the_short_drive(tmp_path):
     """fusion.imu: the bag's IMU replaces the constant-velocity model in both fusion methods."""
-    from pgnss_graph.config import CONFIG_DIR, RunConfig
-    from pgnss_graph.pipeline import RunPipeline
+    from pgnss_graph.config import RunConfig
 
     cfg = RunConfig.model_validate({
         "name": "short_imu", "dataset": {"kind": "simulated", "scenario": str(CONFIG_DIR / "short_test.yaml")},

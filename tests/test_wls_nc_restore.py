@@ -3,7 +3,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from pgnss_graph.pipeline import _restore_for_geometry
+from pgnss_graph.perception.wls_nc import restore_for_geometry as _restore_for_geometry
 
 
 def _records():

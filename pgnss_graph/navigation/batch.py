@@ -30,6 +30,7 @@ from ..trajectory import Trajectory
 from .lidar import CityModelMatcher, PriorMatch
 from .navigator import EpochRecord, Navigator
 from .nlos import EpochDecisions, NlosDecider
+from .settings import NavigatorSettings
 
 
 def _pose(tr: Trajectory, k: int) -> gtsam.Pose3 | None:
@@ -46,15 +47,15 @@ class OfflineBatch:
     measurements; the batch interpolates their initial values, which only an offline solver can.
     """
 
-    def __init__(self, nav: Navigator, name: str = "batch") -> None:
+    def __init__(self, nav: Navigator, name: str = "batch", settings: NavigatorSettings | None = None) -> None:
         self.nav = nav
         self.name = name
         self.records: list[EpochRecord] = nav.records
-        self.settings = nav.s
+        self.settings = settings or nav.s  # e.g. other robust kernels on the same records
         self.platform = nav.platform
         self.decisions: list[EpochDecisions | None] = [r.decisions for r in self.records]
         self.priors: dict[int, PriorMatch] = {r.k: r.prior for r in self.records if r.prior is not None}
-        r = nav.s.fusion.prior_robust
+        r = self.settings.fusion.prior_robust
         self._prior_kernel = (r.kernel, r.k)
 
     def _epochs(self):
@@ -122,6 +123,7 @@ class OfflineBatch:
         noise = self.settings.fusion.imu_noise if self.settings.imu else None
         matcher = self.nav.matcher
         est = initial if initial is not None else self.nav.trajectory(smoothed=True)
+        quick = quick if g.marginals else g
         epochs = self._epochs()
         if passes == 0:
             est = solve_batch(epochs, g, p.frame, p.lever_arm_m, list(p.systems), self.name,

@@ -265,4 +265,48 @@ class NlosDecider:
                               blocked, flag, deficit, edges, shadow)
 
 
-__all__ = ["EpochDecisions", "NlosSettings", "NlosDecider", "CityModelNlos", "MODEL_BLOCKED"]
+@dataclass
+class RecordDecisions:
+    """A navigator's decisions spread over the records of the code observables they index
+    (``GnssInputs.rover``): every array is (n_records,); records never decided are 'los' and
+    not ``evaluated``."""
+
+    action: np.ndarray
+    nlos: np.ndarray
+    geometric_nlos: np.ndarray
+    lidar_nlos: np.ndarray
+    model_blocked: np.ndarray
+    excess_m: np.ndarray
+    extra_var_m2: np.ndarray
+    cn0_deficit_db: np.ndarray
+    el_rad: np.ndarray
+    az_rad: np.ndarray
+    evaluated: np.ndarray
+
+    def corrected_epochs(self, record_epoch: np.ndarray, n_epochs: int) -> np.ndarray:
+        """(n_epochs,) whether any record of the epoch was corrected (``record_epoch``: the
+        observables' ``epoch`` array)."""
+        out = np.zeros(n_epochs, bool)
+        out[np.asarray(record_epoch)[self.action == CORRECTED]] = True
+        return out
+
+
+def decisions_per_record(records, n_records: int) -> RecordDecisions:
+    """The per-epoch decisions of a navigator's ``records`` as per-record arrays."""
+    z = np.zeros(n_records, bool)
+    out = RecordDecisions(np.full(n_records, LOS, dtype="<U13"), z.copy(), z.copy(), z.copy(), z.copy(),
+                          np.zeros(n_records), np.zeros(n_records), np.zeros(n_records),
+                          np.full(n_records, np.nan), np.full(n_records, np.nan), z.copy())
+    for r in records:
+        d = r.decisions
+        if d is None or d.rec_index.size == 0:
+            continue
+        i = d.rec_index
+        out.action[i], out.nlos[i], out.geometric_nlos[i], out.lidar_nlos[i] = d.action, d.nlos, d.geometric_nlos, d.lidar_nlos
+        out.model_blocked[i], out.excess_m[i], out.extra_var_m2[i] = d.model_blocked, d.excess_m, d.extra_var_m2
+        out.cn0_deficit_db[i], out.el_rad[i], out.az_rad[i], out.evaluated[i] = d.cn0_deficit_db, d.el_rad, d.az_rad, True
+    return out
+
+
+__all__ = ["EpochDecisions", "NlosSettings", "NlosDecider", "CityModelNlos", "MODEL_BLOCKED", "RecordDecisions",
+           "decisions_per_record"]

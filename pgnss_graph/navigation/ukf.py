@@ -37,10 +37,11 @@ class UkfNavigator:
     front : the front end's settings (NLOS decisions, matching): the fusion navigator's, so the
         graph and the filter are compared on identical inputs
     platform, footprints, lidar : as for :class:`~pgnss_graph.navigation.navigator.Navigator`
+    matcher : the city-model matcher (default: one on ``footprints`` when the front end uses priors)
     """
 
     def __init__(self, settings: UkfSettings, front: NavigatorSettings, platform: Platform, footprints=None,
-                 lidar=None, name: str = "ukf") -> None:
+                 lidar=None, name: str = "ukf", matcher=None) -> None:
         self.s = settings
         self.front = front
         self.platform = platform
@@ -51,8 +52,8 @@ class UkfNavigator:
         self.decider = NlosDecider(front.nlos_settings(), platform.frame, platform.lever_arm_m,
                                    platform.T_body_lidar if lidar is not None else None, fps,
                                    envelope=front.envelope())
-        self.matcher = None
-        if front.city_model_priors and fps and lidar is not None:
+        self.matcher = matcher
+        if matcher is None and front.city_model_priors and fps and lidar is not None:
             f = front.fusion
             self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features)
         self.lever = np.asarray(platform.lever_arm_m, float)

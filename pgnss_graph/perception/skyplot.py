@@ -82,3 +82,15 @@ def nlos_flags(edges: TopEdges, sat_az_rad: np.ndarray, sat_el_rad: np.ndarray,
                margin_deg: float = 0.0) -> np.ndarray:
     """(n,) True where the satellite is below a TEB (NLOS)."""
     return np.asarray(sat_el_rad) < edges.elevation_at(sat_az_rad) - np.deg2rad(margin_deg)
+
+
+@dataclass
+class SkyView:
+    """What a skyplot shows: top edges and each satellite's (az, el) and decision. The
+    navigator's per-epoch decisions (``navigation.nlos.EpochDecisions``) have the same fields."""
+
+    edges: TopEdges
+    sat: np.ndarray
+    az_rad: np.ndarray
+    el_rad: np.ndarray
+    action: np.ndarray

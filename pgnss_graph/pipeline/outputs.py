@@ -15,6 +15,7 @@ import numpy as np
 from .. import __version__
 from ..evaluation.metrics import ErrorStats, MatchedErrors, error_stats, match
 from ..io.solution_files import atomic_write
+from ..navigation.nlos import decisions_per_record
 from .stages import Stages
 
 log = logging.getLogger("pgnss_graph.run")
@@ -26,26 +27,6 @@ OFFLINE = ("fgo_batch", "fgo_batch_raw", "fusion_batch")
 
 def _round(v) -> float | None:
     return None if v is None or not np.isfinite(v) else round(float(v), 4)
-
-
-def per_record(nav, rc_size: int):
-    """Per-record arrays of a navigator's decisions: action, nlos, excess, extra variance,
-    evaluated (a decision was made), model_blocked."""
-    action = np.full(rc_size, "los", dtype="<U13")
-    nlos = np.zeros(rc_size, bool)
-    blocked = np.zeros(rc_size, bool)
-    excess = np.zeros(rc_size)
-    var = np.zeros(rc_size)
-    ev = np.zeros(rc_size, bool)
-    for r in nav.records:
-        d = r.decisions
-        if d is None or d.rec_index.size == 0:
-            continue
-        i = d.rec_index
-        action[i], nlos[i], blocked[i], excess[i], var[i], ev[i] = (d.action, d.nlos, d.model_blocked,
-                                                                     d.excess_m, d.extra_var_m2, True)
-    return {"action": action, "nlos": nlos, "model_blocked": blocked, "excess_m": excess,
-            "extra_var_m2": var, "evaluated": ev}
 
 
 class RunOutputs:
@@ -136,23 +117,23 @@ class RunOutputs:
         from ..evaluation.nlos_metrics import nlos_scores
 
         rc = self.st.gnss().rover
-        pr = per_record(nav, rc.pr_m.size)
+        pr = decisions_per_record(nav.records, rc.pr_m.size)
         lid = nav.lidar
         block = {"frames_used": int(sum(1 for r in nav.records if r.lidar is not None)),
                  "seconds_per_frame": round(float(np.mean(nav.front_end_s)) if nav.front_end_s else 0.0, 4),
-                 "n_corrected": int(np.sum(pr["action"] == "corrected")),
-                 "n_excluded": int(np.sum(pr["action"] == "excluded")),
+                 "n_corrected": int(np.sum(pr.action == "corrected")),
+                 "n_excluded": int(np.sum(pr.action == "excluded")),
                  "decided_at": "predicted pose (causal)",
                  "cn0_envelope_signals": int(nav.decider.envelope.n_added)}
         if getattr(lid, "seconds_per_frame", None) is not None:
             block["odometry_seconds_per_frame"] = _round(lid.seconds_per_frame)
         tn = self.truth_nlos()
         if tn is not None:
-            block.update(nlos_scores(pr["nlos"], tn, pr["evaluated"]))
+            block.update(nlos_scores(pr.nlos, tn, pr.evaluated))
         from ..gnss.time import gps_seconds
 
         corrected = np.zeros(rc.n_epochs, bool)
-        corrected[rc.epoch[pr["action"] == "corrected"]] = True
+        corrected[rc.epoch[pr.action == "corrected"]] = True
         corrected_t = gps_seconds(rc.epoch_week, rc.epoch_tow_s)[corrected]
         table2 = {}
         for name, mm in matched.items():
@@ -242,12 +223,12 @@ class RunOutputs:
             from ..evaluation.nlos_metrics import nlos_scores
 
             rc = st.gnss().rover
-            pf = per_record(nav, rc.pr_m.size)
-            cm = {"city_model": nlos_scores(pf["model_blocked"], tn, pf["evaluated"])}
+            pf = decisions_per_record(nav.records, rc.pr_m.size)
+            cm = {"city_model": nlos_scores(pf.model_blocked, tn, pf.evaluated)}
             fgo = st.navigators.get("fgo")
             if fgo is not None and fgo.lidar is not None:
-                pg = per_record(fgo, rc.pr_m.size)
-                cm["perception_same_signals"] = nlos_scores(pg["nlos"], tn, pf["evaluated"] & pg["evaluated"])
+                pg = decisions_per_record(fgo.records, rc.pr_m.size)
+                cm["perception_same_signals"] = nlos_scores(pg.nlos, tn, pf.evaluated & pg.evaluated)
             block["nlos_by_ray_casting"] = cm
         return block, plots
 
@@ -313,4 +294,4 @@ def _reasons(priors: dict) -> dict[str, int]:
     return dict(sorted(out.items(), key=lambda x: -x[1]))
 
 
-__all__ = ["RunOutputs", "per_record", "ONLINE", "OFFLINE"]
+__all__ = ["RunOutputs", "ONLINE", "OFFLINE"]

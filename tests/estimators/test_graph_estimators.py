@@ -24,7 +24,7 @@ SETTINGS = GraphSettings(marginals=True)
 def test_batch_recovers_noise_free_truth():
     eps, ant = make_epochs()
     est = solve_batch(eps, SETTINGS, FRAME, LEVER, ["G", "C"])
-    err = np.linalg.norm(est.antenna_ecef_m - ant, axis=1)
+    err = np.linalg.norm(est.pos_ecef_m - ant, axis=1)
     assert err.max() < 0.05
     assert np.allclose(est.clocks_s["G"], 1e-4 + 2e-8 * np.arange(40), atol=2e-10)
 
@@ -33,13 +33,13 @@ def test_fixed_lag_streaming_matches_batch_and_records_latency():
     eps, ant = make_epochs(sigma=1.0, seed=1)
     b = solve_batch(eps, SETTINGS, FRAME, LEVER, ["G", "C"])
     f = run_fixed_lag(eps, SETTINGS, FRAME, LEVER, ["G", "C"])
-    eb = np.linalg.norm(b.antenna_ecef_m - ant, axis=1)
-    ef = np.linalg.norm(f.antenna_ecef_m - ant, axis=1)
+    eb = np.linalg.norm(b.pos_ecef_m - ant, axis=1)
+    ef = np.linalg.norm(f.pos_ecef_m - ant, axis=1)
     assert eb.mean() < 1.0 and ef.mean() < 1.5
     assert np.all(np.isfinite(f.latency_s)) and f.latency_s.size == 40
     # Marginal covariances are honest: NEES of the batch positions near 3 (3-D).
-    enu_err = (b.antenna_ecef_m - ant) @ FRAME.R_enu_ecef.T
-    nees = np.array([e @ np.linalg.solve(c, e) for e, c in zip(enu_err, b.cov_antenna_enu_m2)])
+    enu_err = (b.pos_ecef_m - ant) @ FRAME.R_enu_ecef.T
+    nees = np.array([e @ np.linalg.solve(c, e) for e, c in zip(enu_err, b.cov_enu_m2)])
     assert 0.5 < nees.mean() < 8.0
 
 
@@ -64,9 +64,21 @@ def test_epochs_without_satellites_still_get_states():
         e.spp_ecef_m = np.full(3, np.nan)
     est = solve_batch(eps, SETTINGS, FRAME, LEVER, ["G", "C"])
     assert est.available.all()
-    assert np.linalg.norm(est.antenna_ecef_m[16] - ant[16]) < 2.0
+    assert np.linalg.norm(est.pos_ecef_m[16] - ant[16]) < 2.0
 
 
 def test_nominal_interval():
     assert nominal_interval_s(np.array([0.997, 1.997, 2.998, 3.997])) == 1.0
     assert nominal_interval_s(np.array([10.0, 10.2, 10.3999998, 10.6])) == pytest.approx(0.2)
+
+
+def test_causal_intervals_know_only_the_steps_so_far():
+    from pgnss_graph.gnss.epochs import causal_intervals_s
+
+    tags = np.array([10.0, 10.2, 10.3999998, 10.6, 12.6, 12.8])  # a 2 s gap after the fourth epoch
+    iv = causal_intervals_s(tags)
+    assert iv[0] == pytest.approx(1e-3)  # no step yet: the tag to the millisecond
+    assert iv[1:] == pytest.approx(0.2)  # the gap does not move the median of the steps
+    cut = causal_intervals_s(tags[:3])
+    assert np.array_equal(cut, iv[:3])  # a shorter file gives its epochs the same grid
+    assert causal_intervals_s(tags, header_interval_s=0.2) == pytest.approx(np.full(6, 0.2))

@@ -13,14 +13,20 @@ from scipy.linalg import block_diag
 
 from pgnss_graph.datasets.ros_messages import gps_to_unix_ns
 from pgnss_graph.datasets.rosbag_source import ImuSeries
+from pgnss_graph.navigation.events import GnssEvent
+from pgnss_graph.navigation.lidar import LidarEpoch, PriorMatch
+from pgnss_graph.navigation.settings import NavigatorSettings
+from pgnss_graph.navigation.sources import replay
+from pgnss_graph.navigation.ukf import UkfNavigator
+from pgnss_graph.platform import Platform
+from pgnss_graph.sensors.imu import ImuStream
 from pgnss_graph.estimators.ukf import (GRAVITY_ENU_M_S2, SigmaPointFilter, State, StateBatch, Ukf,
                                         UkfSettings, clone_pose_of, differenced_model, earth_rate_enu,
-                                        pose_of, rotation_mean, run_ukf, so3_exp, so3_log, vector_layout)
+                                        pose_of, rotation_mean, so3_exp, so3_log, vector_layout)
 from pgnss_graph.evaluation.consistency import nees, nees_band
 from pgnss_graph.factors.double_difference import dd_covariance, dd_error
 from pgnss_graph.factors.geometry import ecef_T_enu
 from pgnss_graph.factors.lidar_odometry import between_error
-from pgnss_graph.fusion.frontend import PriorMatch
 from pgnss_graph.gnss.constants import C_M_S
 from pgnss_graph.gnss.epochs import GnssEpoch
 from pgnss_graph.gnss.geometry import geometric_range_m
@@ -379,32 +385,50 @@ def _simulate(seed: int, duration_s: float = 16.0, static_s: float = 2.0,
     return _Run(T0_S + t[idx], poses, ant, epochs, imu, odo, priors)
 
 
-class _FakeFrontEnd:
+class _FakeLidar:
+    """The navigator's LiDAR interface on the constructed run: its odometry and one scan per epoch."""
+
+    def __init__(self, run: _Run) -> None:
+        self.run = run
+        self.k_of = {round(float(t), 6): k for k, t in enumerate(run.t_ep)}
+
+    def on_frame(self, ev) -> None:  # no frames in this stream
+        pass
+
+    def relative(self, k_prev: int, t_prev_s: float, k: int, t_s: float) -> RelativePose | None:
+        r = self.run.odo.get(self.k_of[round(float(t_s), 6)])
+        return None if r is None or r.k_prev != self.k_of[round(float(t_prev_s), 6)] else r
+
+    def at_epoch(self, t_s: float) -> LidarEpoch:
+        return LidarEpoch(self.k_of[round(float(t_s), 6)], t_s, t_s)
+
+    def epoch_to_frame(self, t_epoch_s: float, t_frame_s: float) -> np.ndarray:
+        return np.eye(4)
+
+
+class _FakeMatcher:
     def __init__(self, run: _Run) -> None:
         self.run = run
         self.calls: list[tuple[int, float]] = []
 
-    def odometry(self, k: int) -> RelativePose | None:
-        return self.run.odo.get(k)
-
-    def match(self, k: int, T_enu_body_guess: gtsam.Pose3, search_m: float = 0.0) -> PriorMatch | None:
-        self.calls.append((k, search_m))
-        return self.run.priors.get(k)
+    def match(self, k, le, d_ep_fr, T_enu_body_guess, search_m: float = 0.0) -> PriorMatch | None:
+        self.calls.append((le.frame_index, search_m))
+        return self.run.priors.get(le.frame_index)
 
 
-class _FakeGate:
-    def __init__(self, run: _Run) -> None:
-        self.base = run.epochs
-        self.seen: list[np.ndarray | None] = []
-
-    def epoch_at(self, k: int, antenna_ecef_m: np.ndarray | None) -> GnssEpoch:
-        self.seen.append(antenna_ecef_m)
-        return self.base[k]
+def run_ukf(run: _Run, imu: ImuSeries | None, s: UkfSettings):
+    """The UKF navigator over the constructed run's events (GNSS epochs, IMU samples)."""
+    front = NavigatorSettings(lidar_nlos=False, city_model_priors=True)
+    u = UkfNavigator(s, front, Platform(FRAME, LEVER_ARM_M, tuple(SYSTEMS), np.eye(4)), None, _FakeLidar(run),
+                     matcher=_FakeMatcher(run))
+    stream = ImuStream.from_series(imu) if imu is not None else None
+    u.run(replay([GnssEvent(e.t_s, e) for e in run.epochs], None, stream))
+    return u, u.trajectory()
 
 
 def _errors(run: _Run, est) -> tuple[np.ndarray, np.ndarray]:
-    err = FRAME.to_enu(est.antenna_ecef_m) - run.ant_enu
-    return err, est.cov_antenna_enu_m2
+    err = FRAME.to_enu(est.pos_ecef_m) - run.ant_enu
+    return err, est.cov_enu_m2
 
 
 def _consistency(M: int, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -414,15 +438,14 @@ def _consistency(M: int, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
     per_epoch, errs = [], []
     for seed in range(M):
         run = _simulate(seed, duration_s=duration_s, settings=s)
-        gate, fe = _FakeGate(run), _FakeFrontEnd(run)
-        est = run_ukf(gate, fe, run.imu, s, FRAME, LEVER_ARM_M, SYSTEMS)
+        u, est = run_ukf(run, run.imu, s)
         err, cov = _errors(run, est)
         assert not est.available[:2].any() and est.available[2:].all()  # the static window
         assert est.info["init"]["heading"] == "imu_orientation" and est.info["init"]["static"]
         assert est.info["odometry"] == len(run.t_ep) - 3 and est.info["rejected"] == 0
-        assert np.isfinite(est.latency_s).all() and (est.latency_s < 0.5).all()
-        assert gate.seen[0] is None  # the first epoch (initialisation) has no estimate yet
-        assert all(a is not None for a in gate.seen[1:])  # NLOS gating from the estimate
+        assert np.isfinite(est.latency_s).all() and est.latency_s.shape == (len(run.t_ep),)
+        # NLOS decisions are made at the filter's estimate once it exists, not before
+        assert u.records[0].decisions is None and all(r.decisions is not None for r in u.records[2:])
         ok = est.available
         per_epoch.append(nees(err[ok], cov[ok]))
         errs.append(err[ok])
@@ -466,14 +489,14 @@ def test_run_without_imu_orientation_takes_heading_from_motion_and_without_imu_r
             los = ep.sat_pos_ecef_m - FRAME.to_ecef(run.ant_enu[k])
             los /= np.linalg.norm(los, axis=1, keepdims=True)
             ep.rate_m_s = -los @ (FRAME.R_enu_ecef.T @ v_enu)
-    est = run_ukf(_FakeGate(run), _FakeFrontEnd(run), run.imu, s, FRAME, LEVER_ARM_M, SYSTEMS)
+    _, est = run_ukf(run, run.imu, s)
     assert est.info["init"]["heading"] == "doppler"
     first = int(np.argmax(est.available))
     assert 2 <= first <= 6 and est.available[first:].all()
     err, _ = _errors(run, est)
     assert np.abs(err[first + 3:]).max() < 1.5
     # no IMU at all: constant velocity between epochs, odometry and GNSS carry the filter
-    est = run_ukf(_FakeGate(run), _FakeFrontEnd(run), None, s, FRAME, LEVER_ARM_M, SYSTEMS)
+    _, est = run_ukf(run, None, s)
     first = int(np.argmax(est.available))
     err, cov = _errors(run, est)
     assert np.abs(err[first + 3:]).max() < 1.5
@@ -489,7 +512,7 @@ def test_imu_gap_is_bridged_by_constant_velocity():
     keep = np.arange(len(run.imu.stamp_ns)) < 7 * IMU_HZ
     imu = ImuSeries(run.imu.stamp_ns[keep], run.imu.quat_xyzw[keep], run.imu.gyro_rad_s[keep],
                     run.imu.acc_m_s2[keep])
-    est = run_ukf(_FakeGate(run), _FakeFrontEnd(run), imu, s, FRAME, LEVER_ARM_M, SYSTEMS)
+    _, est = run_ukf(run, imu, s)
     assert est.available[2:].all() and est.info["rejected"] == 0
     err, cov = _errors(run, est)
     assert np.abs(err[3:]).max() < 1.0

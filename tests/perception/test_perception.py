@@ -131,7 +131,7 @@ def test_height_extension_from_the_city_model():
 def test_real_hong_kong_scan_walls_and_skyplot(tmp_path):
     from pgnss_graph._open3d import open3d
     from pgnss_graph.evaluation.plots import skyplot
-    from pgnss_graph.perception.run import EpochView
+    from pgnss_graph.perception.skyplot import SkyView
     from pgnss_graph.perception.surfaces import as_walls
 
     pcd = data_path("urbannav-hk-lidar-frame", "2.pcd")
@@ -145,6 +145,6 @@ def test_real_hong_kong_scan_walls_and_skyplot(tmp_path):
     az = np.deg2rad(np.array([0.0, 90.0, 180.0, 270.0]))
     el = edges.elevation_at(az)
     assert np.degrees(el[1]) > 60 and np.degrees(el[3]) > 60  # east and west: walls close by
-    view = EpochView(0.0, edges, np.array(["G01"]), np.array([0.0]), np.array([1.2]), np.array([LOS]))
+    view = SkyView(edges, np.array(["G01"]), np.array([0.0]), np.array([1.2]), np.array([LOS]))
     out = skyplot(view, tmp_path / "scan.png", "UrbanNav HK scan")
     assert out.stat().st_size > 20_000

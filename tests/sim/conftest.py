@@ -9,7 +9,7 @@ from pgnss_graph.sim.simulate import simulate
 
 
 def tiny_scenario(**over):
-    sc = load_scenario("configs/short_test.yaml")
+    sc = load_scenario("short_test")
     sc.vehicle.duration_s = over.pop("duration_s", 8.0)
     sc.vehicle.start_wait_s = 2.0
     sc.lidar.columns = over.pop("columns", 512)
