@@ -1,4 +1,5 @@
-"""LiDAR front-end benchmark: KISS-ICP odometry, features and scan-to-model matching.
+"""LiDAR front-end benchmark: KISS-ICP odometry, features and scan-to-model matching, as the
+navigator's live LiDAR (``navigation.lidar.LiveLidar``, ``CityModelMatcher``) computes them.
 
 Frames come from a simulated data set (the short test scenario, simulated into a temporary
 folder unless --data points at one). The baseline in the same run is KISS-ICP itself with its
@@ -35,8 +36,9 @@ def main() -> None:
     from pgnss_graph.datasets.rosbag_source import iter_pointclouds
     from pgnss_graph.datasets.ros_messages import unix_ns_to_gps
     from pgnss_graph.frames import EnuFrame
-    from pgnss_graph.fusion.frontend import LidarFrontEnd, prepare_scans
-    from pgnss_graph.lidar.odometry import run_kiss_icp
+    from pgnss_graph.navigation.events import LidarEvent
+    from pgnss_graph.navigation.lidar import CityModelMatcher, LidarProducts, LiveLidar
+    from pgnss_graph.platform import pose_matrix
 
     from _data import short_dataset
 
@@ -49,8 +51,11 @@ def main() -> None:
     n_pts = np.mean([len(f.points) for f in frames])
     t_fr = np.array([unix_ns_to_gps(f.stamp_ns) for f in frames])
     t_ep = np.arange(np.ceil(t_fr[0]) + 0.0, t_fr[-1] - 0.05, 1.0)
+    fr_yaml = yaml.safe_load((d / "frames.yaml").read_text())
+    tl = fr_yaml["T_body_lidar"]
+    T_bl = pose_matrix(np.array(tl["rotation_matrix"]), np.array(tl["translation_m"]))
 
-    # baseline: KISS-ICP as shipped, no deskew
+    # baseline: KISS-ICP as shipped (voxel = max range / 100), no deskew
     cfg = load_config(None)
     cfg.data.deskew = False
     cfg.mapping.voxel_size = cfg.data.max_range / 100.0
@@ -60,31 +65,48 @@ def main() -> None:
         odo.register_frame(np.asarray(f.points, float), np.zeros(0))
     base_s = (time.perf_counter() - t0) / len(frames)
 
+    # ours: the navigator's live LiDAR (deskewed, 1.5 m voxels), registration only
+    live = LiveLidar(T_bl, products=LidarProducts(walls=False, scan=True))
     t0 = time.perf_counter()
-    fp = run_kiss_icp(frames, keep_near_s=t_ep)
+    epochs = {}
+    e = 0
+    for i, f in enumerate(frames):
+        while e < t_ep.size and t_ep[e] < t_fr[i] - 1e-6:
+            epochs[e] = None
+            e += 1
+        live.on_frame(LidarEvent(t_fr[i], f, i))
     ours_s = (time.perf_counter() - t0) / len(frames)
+    # features + scan grid of each epoch's frame (what the navigator computes at an epoch)
+    products, feat_t = {}, []
+    live2 = LiveLidar(T_bl, products=LidarProducts(walls=False, scan=True))
+    e = 0
+    for i, f in enumerate(frames):
+        while e < t_ep.size and t_ep[e] < t_fr[i] - 1e-6:
+            t0 = time.perf_counter()
+            products[e] = live2.at_epoch(float(t_ep[e]))
+            feat_t.append(time.perf_counter() - t0)
+            e += 1
+        live2.on_frame(LidarEvent(t_fr[i], f, i))
+    feat_s = float(np.mean(feat_t)) if feat_t else float("nan")
 
-    t0 = time.perf_counter()
-    scans, feats = prepare_scans(fp)
-    feat_s = (time.perf_counter() - t0) / max(len(scans), 1)
-
-    fr_yaml = yaml.safe_load((d / "frames.yaml").read_text())
     o = fr_yaml["enu_origin"]
     frame = EnuFrame.at_geodetic(np.deg2rad(o["lat_deg"]), np.deg2rad(o["lon_deg"]), o["height_m"])
-    city = read_geojson(d / "city.geojson", frame)
-    tl = fr_yaml["T_body_lidar"]
-    fe = LidarFrontEnd(fp, t_ep, np.array(tl["rotation_matrix"]), np.array(tl["translation_m"]), city,
-                       scans=scans, scan_features=feats)
+    matcher = CityModelMatcher(read_geojson(d / "city.geojson", frame), T_bl)
     tum = np.loadtxt(d / "truth.tum")
-    ok = 0
+    ok, n = 0, 0
     t0 = time.perf_counter()
     for k, t in enumerate(t_ep):
+        le = products.get(k)
+        if le is None:
+            continue
         j = int(np.argmin(np.abs(tum[:, 0] - t)))
         q = tum[j, 4:8]
         guess = gtsam.Pose3(gtsam.Rot3.Quaternion(q[3], q[0], q[1], q[2]), gtsam.Point3(*tum[j, 1:4]))
-        pm = fe.match(k, guess)
+        d_ep_fr = live2.epoch_to_frame(float(t), le.t_ref_s)
+        pm = matcher.match(k, le, d_ep_fr if d_ep_fr is not None else np.eye(4), guess)
+        n += 1
         ok += bool(pm is not None and pm.ok)
-    match_s = (time.perf_counter() - t0) / max(len(t_ep), 1)
+    match_s = (time.perf_counter() - t0) / max(n, 1)
 
     per_epoch = 10  # frames per GNSS epoch (10 Hz LiDAR, 1 Hz GNSS)
     front_s = ours_s + (feat_s + match_s) / per_epoch

@@ -68,11 +68,12 @@ def main() -> None:
         print(f"{k:20s} {1e3 * statistics.median(v):12.1f} {1e3 * np.percentile(v, 95):10.1f}")
     tot = statistics.median(stages["total"])
     print(f"wall detection: {1 / tot:.1f} frames/s; clustering speed-up of the {seg.voxel_m} m voxel grid "
-          f"over full resolution: {statistics.median(stages['full-res clusters']) / statistics.median(stages['clusters']):.1f}x")
+          f"over full resolution: "
+          f"{statistics.median(stages['full-res clusters']) / statistics.median(stages['clusters']):.1f}x")
     print("pgnss run processes one frame per GNSS epoch (1 of 10 at 10 Hz LiDAR / 1 Hz GNSS).")
     real = ROOT / ".." / "shared" / "data" / "urbannav-hk-lidar-frame" / "2.pcd"
     if real.exists():
-        from pgnss_graph._open3d import open3d
+        from pgnss_graph.open3d_loader import open3d
 
         pts = open3d().t.io.read_point_cloud(str(real)).point.positions.numpy()
         t0 = time.perf_counter()

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pgnss_graph._open3d import open3d
-from pgnss_graph.evaluation.plots import _plt, skyplot
+from pgnss_graph.open3d_loader import open3d
+from pgnss_graph.evaluation.plots import pyplot, skyplot
 from pgnss_graph.perception.frontend import detect_walls
 from pgnss_graph.perception.skyplot import SkyView
 from pgnss_graph.perception.segmentation import SegmentationConfig
@@ -28,7 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("pcd", nargs="?", default=str(ROOT / ".." / "shared" / "data" / "urbannav-hk-lidar-frame" / "2.pcd"))
+    ap.add_argument("pcd", nargs="?",
+                    default=str(ROOT / ".." / "shared" / "data" / "urbannav-hk-lidar-frame" / "2.pcd"))
     ap.add_argument("--height", type=float, default=40.0, help="building height for the top edges (m)")
     ap.add_argument("--out", default=str(ROOT / "results"))
     a = ap.parse_args()
@@ -47,7 +48,7 @@ def main() -> None:
     view = SkyView(edges, np.zeros(0, "<U3"), np.zeros(0), np.zeros(0), np.zeros(0, "<U12"))
     p = skyplot(view, out / "urbannav_scan_skyplot.png",
                 f"UrbanNav HK scan: top edges at {a.height:.0f} m (sensor frame)")
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 7))
     m = np.linalg.norm(pts[:, :2], axis=1) < 60
     ax.scatter(pts[m, 0], pts[m, 1], s=0.2, c="#999999")

@@ -127,13 +127,16 @@ def navigator_settings(ds: LoadedDataset, kind: str = "fusion") -> NavigatorSett
 def navigator(ds: LoadedDataset, kind: str = "fusion", settings: NavigatorSettings | None = None,
               lidar=None) -> Navigator:
     """A causal navigator for the data set's platform and city model. ``lidar``: a
-    :class:`LiveLidar` (default, computing everything from the frames it is pushed) or the
-    data set's :meth:`~LoadedDataset.recorded_lidar`."""
+    :class:`LiveLidar` (default, computing everything from the frames it is pushed), the data
+    set's :meth:`~LoadedDataset.recorded_lidar`, or False for none."""
     s = settings or navigator_settings(ds, kind)
-    if lidar is None and ds.has_lidar and (kind == "fusion" or s.lidar_nlos):
+    if lidar is False:
+        lidar = None
+    elif lidar is None and ds.has_lidar and (kind == "fusion" or s.lidar_nlos):
         f = ds.config.fusion
+        # the GNSS navigator needs walls only: no odometry, no scans
         lidar = LiveLidar(ds.data.T_body_lidar, f.odometry, LidarProducts(walls=s.lidar_nlos, scan=kind == "fusion"),
-                          f.features)
+                          f.features, odometry=kind == "fusion")
     name = "fusion_fixed_lag" if kind == "fusion" else "fgo_fixed_lag"
     return Navigator(s, ds.platform(), ds.footprints, lidar, name)
 

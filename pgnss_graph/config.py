@@ -213,6 +213,8 @@ def load_run_config(path: str | Path | None) -> RunConfig:
         return None if q is None else (q if q.is_absolute() else (base / q).resolve())
 
     ds.scenario = res(ds.scenario)
+    if ds.scenario is not None and not ds.scenario.exists() and builtin_or_path(ds.scenario.name).exists():
+        ds.scenario = builtin_or_path(ds.scenario.name)  # a built-in scenario named from a user's file
     ds.rover_obs = res(ds.rover_obs)
     ds.nav = [res(n) for n in ds.nav]
     ds.base_obs = res(ds.base_obs)

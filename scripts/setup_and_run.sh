@@ -11,7 +11,7 @@ fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e ".[test]"
-.venv/bin/python -c "from pgnss_graph._open3d import open3d; open3d()" \
+.venv/bin/python -c "from pgnss_graph.open3d_loader import open3d; open3d()" \
     || { echo "error: Open3D does not import in .venv" >&2; exit 1; }
 
 # Main job: every estimator on the built-in urban-canyon scenario (simulated once, then cached

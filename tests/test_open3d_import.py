@@ -1,6 +1,6 @@
 import numpy as np
 
-from pgnss_graph._open3d import open3d
+from pgnss_graph.open3d_loader import open3d
 
 
 def test_open3d_imports_and_ray_casts():

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from .._open3d import open3d
+from ..open3d_loader import open3d
 from .footprints import Footprint
 
 

@@ -35,7 +35,7 @@ from pydantic import BaseModel, ConfigDict
 import shapely
 from scipy.spatial import cKDTree
 
-from .._open3d import open3d
+from ..open3d_loader import open3d
 from ..lidar.features import Features, FeatureSettings, SURFACE, feature_information
 from .footprints import Footprint
 from .mesh import extrude
@@ -183,7 +183,8 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
     for dist in s.max_correspondence_m:
         est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=max(s.tukey_k_m, 0.5 * dist)))
         res = reg.registration_icp(src, tgt, dist, T, est,
-                                   reg.ICPConvergenceCriteria(relative_fitness=s.relative_change, relative_rmse=s.relative_change,
+                                   reg.ICPConvergenceCriteria(relative_fitness=s.relative_change,
+                                                              relative_rmse=s.relative_change,
                                                               max_iteration=s.iterations))
         T = np.asarray(res.transformation)
     fitness, rmse = float(res.fitness), float(res.inlier_rmse)

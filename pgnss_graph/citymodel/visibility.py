@@ -47,7 +47,8 @@ class CityVisibility:
     def blocked_ecef(self, frame: EnuFrame, antenna_ecef_m: np.ndarray, sat_ecef_m: np.ndarray) -> np.ndarray:
         """Same, with the antenna (3,) and satellites (n, 3) in ECEF metres."""
         ant = frame.to_enu(np.asarray(antenna_ecef_m, float).reshape(1, 3))[0]
-        s = (np.asarray(sat_ecef_m, float).reshape(-1, 3) - np.asarray(antenna_ecef_m).reshape(1, 3)) @ frame.R_enu_ecef.T
+        los_ecef = np.asarray(sat_ecef_m, float).reshape(-1, 3) - np.asarray(antenna_ecef_m).reshape(1, 3)
+        s = los_ecef @ frame.R_enu_ecef.T
         s /= np.linalg.norm(s, axis=1, keepdims=True)
         return self.blocked(ant, s)
 

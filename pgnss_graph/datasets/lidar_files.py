@@ -19,7 +19,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .._open3d import open3d
+from ..open3d_loader import open3d
 from ..errors import InputFileError
 from .rosbag_source import PointCloudFrame, iter_pointclouds
 

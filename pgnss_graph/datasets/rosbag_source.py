@@ -66,7 +66,7 @@ def iter_pointclouds(path: str | Path, topic: str = "/lidar/points") -> Iterator
     reader = _open(p)
     try:
         conns = _connections(reader, p, topic)
-        for n, (conn, stamp, raw) in enumerate(reader.messages(connections=conns)):
+        for n, (conn, _stamp, raw) in enumerate(reader.messages(connections=conns)):
             msg = reader.deserialize(raw, conn.msgtype)
             fields = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
             names = {f[0] for f in fields}
@@ -107,7 +107,7 @@ def read_imu(path: str | Path, topic: str = "/imu/data") -> ImuSeries:
     try:
         conns = _connections(reader, p, topic)
         st, q, w, a = [], [], [], []
-        for conn, stamp, raw in reader.messages(connections=conns):
+        for conn, _stamp, raw in reader.messages(connections=conns):
             m = reader.deserialize(raw, conn.msgtype)
             st.append(int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec))
             qq = [m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w]

@@ -6,7 +6,8 @@ native Doppler factor models it). With a base station, K(s, k) free rover-minus-
 differences carry the single differences (exact double differences). Between consecutive epochs:
 constant velocity with attitude random walk, an optional non-holonomic constraint, and the clock
 drift random walk over three epochs (a clock jump, detected from the snapshot clocks, cuts the
-clock chain and the Doppler factors across it). The batch and fixed-lag estimators share this builder, so both solve the same problem.
+clock chain and the Doppler factors across it). The batch and fixed-lag estimators share this
+builder, so both solve the same problem.
 """
 
 from __future__ import annotations

@@ -18,7 +18,8 @@ COLORS = {"ls": "#9e9e9e", "wls": "#1f77b4", "wls_nc": "#17becf", "dgnss": "#8c5
           "fusion_fixed_lag_filter": "#dbdb8d"}
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend (figures are saved, never shown)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -42,7 +43,7 @@ def _footprints(ax, footprints_xy: list[np.ndarray] | None) -> None:
 
 
 def error_over_time(errors: dict[str, MatchedErrors], path: str | Path, title: str = "") -> Path:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(10, 4))
     t0 = min(float(m.t_gps_s[0]) for m in errors.values() if m.t_gps_s.size)
     for name, m in errors.items():
@@ -58,7 +59,7 @@ def error_over_time(errors: dict[str, MatchedErrors], path: str | Path, title: s
 
 
 def error_cdf(errors: dict[str, MatchedErrors], path: str | Path, title: str = "") -> Path:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, m in errors.items():
         h = np.sort(m.horizontal_m[m.available])
@@ -81,7 +82,7 @@ def trajectories_over_map(tracks_enu: dict[str, np.ndarray], path: str | Path,
                           footprints_xy: list[np.ndarray] | None = None,
                           truth_enu: np.ndarray | None = None, title: str = "") -> Path:
     """Tracks (name -> (n, 3) ENU) over building footprints ((k, 2) polygons, ENU)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 8))
     _footprints(ax, footprints_xy)
     if truth_enu is not None:
@@ -113,7 +114,7 @@ def skyplot(view, path: str | Path, title: str = "", truth_nlos: np.ndarray | No
     ``view`` has ``edges`` (perception.skyplot.TopEdges), ``sat``, ``az_rad``, ``el_rad``,
     ``action``; ``truth_nlos`` (optional, same length) rings the truly NLOS ones.
     """
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(6.5, 6.5))
     ax = fig.add_subplot(projection="polar")
     ax.set_theta_zero_location("N")
@@ -159,7 +160,7 @@ def priors_over_map(prior_p_enu_m: np.ndarray, prior_cov_enu_m2: np.ndarray, pat
     zoom at true scale around the prior with the largest ellipse."""
     from scipy.stats import chi2
 
-    plt = _plt()
+    plt = pyplot()
     k95 = float(np.sqrt(chi2.ppf(0.95, 2)))
     fig, axes = plt.subplots(1, 2, figsize=(14, 7))
     sel = np.arange(0, len(prior_p_enu_m), max(int(every), 1))
@@ -206,7 +207,7 @@ def nees_over_time(t_s: np.ndarray, nees: np.ndarray, path: str | Path, dof: int
 
     from .consistency import nees_band
 
-    plt = _plt()
+    plt = pyplot()
     t = np.asarray(t_s, float)
     v = np.asarray(nees, float)
     ok = np.isfinite(v)

@@ -61,7 +61,8 @@ def _fusion_section(fu: dict) -> list[str]:
                   "fusion estimate, side by side with the perception detector (LiDAR walls, completed by the model "
                   "when `perception.city_model_nlos`) on the same signals:", "",
                   "| detector | precision | recall | flagged | truly NLOS | signals |", "|---|---|---|---|---|---|"]
-        for name, m in (("city model", nl.get("city_model")), ("perception (LiDAR + model)", nl.get("perception_same_signals"))):
+        for name, m in (("city model", nl.get("city_model")),
+                        ("perception (LiDAR + model)", nl.get("perception_same_signals"))):
             if m:
                 lines.append(f"| {name} | {_fmt('m', m['precision'])} | {_fmt('m', m['recall'])} | "
                              f"{m['n_flagged']} | {m['n_true']} | {m['n_evaluated']} |")

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from .._open3d import open3d
+from ..open3d_loader import open3d
 
 
 class PairRegistrationSettings(BaseModel):

@@ -177,7 +177,7 @@ class LiveLidar(_LidarBase):
             seg, surf = self.perception_configs or (SegmentationConfig(), SurfaceConfig())
             out.walls = detect_walls(raw, seg, surf)
         if self.products.scan:
-            from .._open3d import open3d
+            from ..open3d_loader import open3d
 
             o3d = open3d()
             out.features = extract_features(np.asarray(desk, float), ring, self.feature_settings)

@@ -115,7 +115,8 @@ class Navigator:
         self.imu = ImuStream.empty()
         use_imu = settings.imu
         self.estimator = FixedLagEstimator(g, platform.frame, platform.lever_arm_m, list(platform.systems),
-                                           self.imu if use_imu else None, settings.fusion.imu_noise if use_imu else None,
+                                           self.imu if use_imu else None,
+                                           settings.fusion.imu_noise if use_imu else None,
                                            covariance=settings.covariance)
         self.builder = GnssGraphBuilder(g, platform.frame, platform.lever_arm_m, list(platform.systems))
         self.decider = NlosDecider(settings.nlos_settings(), platform.frame, platform.lever_arm_m,
@@ -283,7 +284,8 @@ class Navigator:
         noise = robustify(gtsam.noiseModel.Gaussian.Covariance(pm.cov_enu_m2), *self._prior_kernel)
         return position_prior_factor(K.X(state), pm.p_body_enu_m, pm.cov_enu_m2).cloneWithNewNoiseModel(noise)
 
-    def _estimate(self, k: int, e: EpochEstimate, smoothed: bool, decisions=None, n_sat: int | None = None) -> NavEstimate:
+    def _estimate(self, k: int, e: EpochEstimate, smoothed: bool, decisions=None,
+                  n_sat: int | None = None) -> NavEstimate:
         p = self.platform
         pose = e.pose
         ant_enu = np.asarray(pose.transformFrom(np.asarray(p.lever_arm_m, float)))
@@ -300,7 +302,8 @@ class Navigator:
                            np.array([q.x(), q.y(), q.z(), q.w()]), np.asarray(e.vel_enu, float),
                            e.cov_antenna_enu_m2 if not smoothed else None, dict(e.clocks_s),
                            decisions if decisions is not None else (prev.decisions if prev is not None else None),
-                           int(n_sat), e.latency_s if not smoothed else (prev.latency_s if prev is not None else np.nan))
+                           int(n_sat),
+                           e.latency_s if not smoothed else (prev.latency_s if prev is not None else np.nan))
 
     # -- results --------------------------------------------------------------------------------
     def trajectory(self, smoothed: bool = False, name: str | None = None):

@@ -184,7 +184,8 @@ class NlosDecider:
         if settings.lidar and T_body_lidar is not None:
             T = np.asarray(T_body_lidar, float)
             self.perception = PerceptionFrontEnd(
-                HeightSource(fps if settings.use_city_model_heights else [], default_height_m=settings.default_height_m),
+                HeightSource(fps if settings.use_city_model_heights else [],
+                             default_height_m=settings.default_height_m),
                 T[:3, :3], T[:3, 3], fov_top_deg=settings.fov_top_deg, nlos=settings.nlos,
                 seg=settings.segmentation, surf=settings.surfaces)
         self.envelope = envelope if envelope is not None else OnlineCn0Envelope()
@@ -302,9 +303,11 @@ def decisions_per_record(records, n_records: int) -> RecordDecisions:
         if d is None or d.rec_index.size == 0:
             continue
         i = d.rec_index
-        out.action[i], out.nlos[i], out.geometric_nlos[i], out.lidar_nlos[i] = d.action, d.nlos, d.geometric_nlos, d.lidar_nlos
+        out.action[i], out.nlos[i] = d.action, d.nlos
+        out.geometric_nlos[i], out.lidar_nlos[i] = d.geometric_nlos, d.lidar_nlos
         out.model_blocked[i], out.excess_m[i], out.extra_var_m2[i] = d.model_blocked, d.excess_m, d.extra_var_m2
-        out.cn0_deficit_db[i], out.el_rad[i], out.az_rad[i], out.evaluated[i] = d.cn0_deficit_db, d.el_rad, d.az_rad, True
+        out.cn0_deficit_db[i], out.el_rad[i], out.az_rad[i] = d.cn0_deficit_db, d.el_rad, d.az_rad
+        out.evaluated[i] = True
     return out
 
 

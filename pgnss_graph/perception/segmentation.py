@@ -2,7 +2,8 @@
 
 Open3D does the clustering (voxel grid, DBSCAN); the ground plane comes from the deterministic
 RANSAC of ``plane_fit``. Clusters are summarised by the bounding box of Wen et al. eq. (1),
-U = [x, y, z, roll, pitch, yaw, len, wid, hei], with the box upright (roll = pitch = 0, as the sensor is kept level to within a few degrees) and yaw from
+U = [x, y, z, roll, pitch, yaw, len, wid, hei], with the box upright (roll = pitch = 0, as the
+sensor is kept level to within a few degrees) and yaw from
 the principal axis of the cluster's horizontal footprint.
 """
 
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._open3d import open3d
+from ..open3d_loader import open3d
 from .plane_fit import ransac_plane
 
 

@@ -244,7 +244,8 @@ class RunOutputs:
             truth_enu = (data.frame.to_enu(data.truth.pos_ecef_m[data.truth.available])
                          if data.truth is not None and not data.truth.static else None)
             out.append(priors_over_map(np.array([pm.p_body_enu_m for pm in acc]),
-                                       np.array([pm.cov_enu_m2 for pm in acc]), self.plots_dir / "city_model_priors.png",
+                                       np.array([pm.cov_enu_m2 for pm in acc]),
+                                       self.plots_dir / "city_model_priors.png",
                                        data.footprints_xy, body_enu, truth_enu, ref_name,
                                        f"{data.name}: city-model priors ({ref_name})",
                                        every=self.cfg.fusion.plots_every))

@@ -91,7 +91,8 @@ class RunPipeline:
                     st.errors[m.value] = why
             else:
                 if Method.FUSION_FIXED_LAG in want or Method.FUSION_BATCH in want:
-                    self._try(st, ["fusion_fixed_lag"], lambda: self._online(st, "fusion", keep=Method.FUSION_FIXED_LAG in want))
+                    keep = Method.FUSION_FIXED_LAG in want
+                    self._try(st, ["fusion_fixed_lag"], lambda: self._online(st, "fusion", keep=keep))
                 if Method.UKF in want:
                     self._try(st, ["ukf"], lambda: {"ukf": st.ukf().trajectory()})
                 if Method.FUSION_BATCH in want:

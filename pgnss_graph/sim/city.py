@@ -271,7 +271,7 @@ def _kerbside(grid: StreetGrid, cfg: City, rng: np.random.Generator,
         length = st.length_m
         for side in (-1.0, 1.0):
             kerb = st.coord_m + side * (st.width_m / 2 + 1.0)  # on the pavement
-            def put(n_per_100m: float) -> np.ndarray:
+            def put(n_per_100m: float, st=st, length=length) -> np.ndarray:
                 n = rng.poisson(n_per_100m * length / 100.0)
                 s = np.sort(rng.uniform(st.start_m, st.end_m, size=n))
                 return s[~_in_crossing(grid, st, s)]

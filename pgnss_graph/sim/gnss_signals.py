@@ -206,7 +206,7 @@ def simulate_receiver(nav: NavData, sats: np.ndarray, errors: SatelliteErrors, c
             if env.walls is not None and len(env.walls):
                 refl_excess[vi] = shortest_free_reflection(
                     a_enu, s_enu[vi], env.walls, cfg.max_reflection_distance_m,
-                    lambda o, d, t_far: _free(env, o, d, t_far, tk))
+                    lambda o, d, t_far, tk=tk: _free(env, o, d, t_far, tk))
         # Persistent propensity (AR(1), 20 s) decides which blocked-unreflected signals stay.
         prop = np.clip(rho_decay * prop + (1 - rho_decay) * rng.uniform(0, 1, n_sat), 0, 1)
         has_refl = np.isfinite(refl_excess)

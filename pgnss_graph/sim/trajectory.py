@@ -252,7 +252,7 @@ def _rounded_loop(corners: np.ndarray, radius: float) -> list[_Segment]:
     mid = 0.5 * (exits[0] + entries[1])
     order = list(range(1, n)) + [0]
     start = mid
-    for k, i in enumerate(order):
+    for i in order:
         end = entries[i]
         seg_len = float(np.linalg.norm(end - start))
         head = float(np.arctan2(*(end - start)[::-1]))

@@ -4,7 +4,7 @@ files give (each names the file and the problem)."""
 import numpy as np
 import pytest
 
-from pgnss_graph._open3d import open3d
+from pgnss_graph.open3d_loader import open3d
 from pgnss_graph.datasets.lidar_files import iter_frames, iter_kitti_bins, iter_pcd
 from pgnss_graph.datasets.pointcloud2 import from_columns
 from pgnss_graph.datasets.ros_messages import BagWriter

@@ -58,7 +58,7 @@ def test_linear_gaussian_ukf_equals_kalman_filter():
     for alpha, beta, kappa in [(0.5, 2.0, 0.0), (1e-3, 2.0, 0.0), (1.0, 0.0, -1.0)]:
         ukf = SigmaPointFilter(lay, State(lay, x0.copy(), np.zeros((0, 3, 3))), P0, alpha, beta, kappa)
         x, P = x0.copy(), P0.copy()
-        for k in range(15):
+        for _ in range(15):
             ukf.predict(lambda X: StateBatch(lay, X.vec @ F.T, X.rots), Q)
             x, P = F @ x, F @ P @ F.T + Q
             np.testing.assert_allclose(ukf.x.vec, x, atol=1e-8, rtol=1e-8)

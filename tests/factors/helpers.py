@@ -31,7 +31,7 @@ def _dim(values: gtsam.Values, key: int) -> int:
 
 
 def _copy(src: gtsam.Values, dst: gtsam.Values, key: int) -> None:
-    for getter, n in ((src.atPose3, 6), (src.atPoint3, 3), (src.atDouble, 1)):
+    for getter, _n in ((src.atPose3, 6), (src.atPoint3, 3), (src.atDouble, 1)):
         try:
             dst.insert(key, getter(key))
             return

@@ -16,7 +16,8 @@ GPS_EPOCH = datetime(1980, 1, 6, tzinfo=timezone.utc)
 
 
 def _gps_s(y, mo, d, h, mi, s) -> float:
-    return (datetime(int(y), int(mo), int(d), int(h), int(mi), tzinfo=timezone.utc) - GPS_EPOCH).total_seconds() + float(s)
+    t = datetime(int(y), int(mo), int(d), int(h), int(mi), tzinfo=timezone.utc)
+    return (t - GPS_EPOCH).total_seconds() + float(s)
 
 
 def cut_rinex_obs(src: Path, dst: Path, t_cut_s: float) -> int:

@@ -37,7 +37,8 @@ def _rinex_config(d, name: str, methods: list[str]) -> RunConfig:
                     "systems": "GC", "lever_arm_m": fr["antenna_lever_arm_body_m"],
                     "lidar": str(d / "sensors"), "city_model": str(d / "city.geojson"),
                     "enu_origin": [o["lat_deg"], o["lon_deg"], o["height_m"]],
-                    "T_body_lidar": {"translation_m": ext["translation_m"], "rotation_rpy_deg": ext["rotation_rpy_deg"]}},
+                    "T_body_lidar": {"translation_m": ext["translation_m"],
+                                     "rotation_rpy_deg": ext["rotation_rpy_deg"]}},
         "graph": {"lag_s": 5.0},  # short, so that states leave the window before the cut
         "plots": False})
 

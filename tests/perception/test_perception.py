@@ -129,7 +129,7 @@ def test_height_extension_from_the_city_model():
 
 @pytest.mark.realdata
 def test_real_hong_kong_scan_walls_and_skyplot(tmp_path):
-    from pgnss_graph._open3d import open3d
+    from pgnss_graph.open3d_loader import open3d
     from pgnss_graph.evaluation.plots import skyplot
     from pgnss_graph.perception.skyplot import SkyView
     from pgnss_graph.perception.surfaces import as_walls

@@ -81,7 +81,7 @@ def test_bag_reads_back_with_rosbags(tiny_dataset):
 
 def test_lidar_points_lie_on_the_true_world(tiny_dataset):
     """Points mapped to ENU with the true pose at their own time sit on the world mesh."""
-    from pgnss_graph._open3d import open3d
+    from pgnss_graph.open3d_loader import open3d
     from pgnss_graph.datasets.ros_messages import unix_ns_to_gps
     from pgnss_graph.datasets.rosbag_source import iter_pointclouds
     from pgnss_graph.sim.imu import euler_to_quat_xyzw  # noqa: F401 (same conventions as truth)

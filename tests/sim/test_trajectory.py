@@ -18,7 +18,8 @@ def test_loop_is_closed_and_starts_static(traj):
     m = traj.sample(np.array([0.0, traj.cfg.start_wait_s * 0.5, traj.duration_s]))
     assert np.allclose(m.pos_enu_m[0], m.pos_enu_m[-1], atol=1e-6)
     assert m.speed_m_s[1] == 0.0
-    assert traj.loop_length_m == pytest.approx(2 * (200 + 120) - 4 * (2 - np.pi / 2) * traj.cfg.corner_radius_m, rel=1e-6)
+    want = 2 * (200 + 120) - 4 * (2 - np.pi / 2) * traj.cfg.corner_radius_m
+    assert traj.loop_length_m == pytest.approx(want, rel=1e-6)
 
 
 def test_speed_and_acceleration_limits(traj):

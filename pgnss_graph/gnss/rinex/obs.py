@@ -433,7 +433,7 @@ def _parse_body_v3(lines: list[str], hdr: ObsHeader, rep: _Reporter):
         i = j
     # Convert each system's records at once, then put them back in file order.
     parts = {}
-    for sys_char, (recs, eps, line_no, sats) in groups.items():
+    for sys_char, (recs, _eps, line_no, sats) in groups.items():
         codes_k = [cols.codes[c] for c in per_sys[sys_char]]
         starts = [3 + 16 * k for k in range(len(codes_k))]
         width = 3 + 16 * len(codes_k)
@@ -452,7 +452,7 @@ def _assemble(ep_week, ep_tow, ep_flag, ep_clk, groups, parts, order_sys, order_
     rec_sat = np.empty(n, dtype="<U3")
     osys = np.array(order_sys, dtype="<U1")
     opos = np.array(order_pos, dtype=np.int64)
-    for sys_char, (recs, eps, _, sats) in groups.items():
+    for sys_char, (_recs, eps, _, sats) in groups.items():
         rows = np.nonzero(osys == sys_char)[0]
         if rows.size == 0:
             continue
