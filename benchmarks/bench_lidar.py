@@ -37,7 +37,8 @@ def main() -> None:
     from pgnss_graph.datasets.ros_messages import unix_ns_to_gps
     from pgnss_graph.frames import EnuFrame
     from pgnss_graph.navigation.events import LidarEvent
-    from pgnss_graph.navigation.lidar import CityModelMatcher, LidarProducts, LiveLidar
+    from pgnss_graph.navigation.lidar import LidarProducts, LiveLidar
+    from pgnss_graph.navigation.matching import CityModelMatcher
     from pgnss_graph.platform import pose_matrix
 
     from _data import short_dataset

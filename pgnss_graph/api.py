@@ -154,7 +154,7 @@ def solve_batch(nav: Navigator, passes: int | None = None, redecide: bool = True
     """The offline batch on what a navigator's front end produced (it looks ahead)."""
     fusion = nav.matcher is not None
     b = OfflineBatch(nav, "fusion_batch" if fusion else "fgo_batch")
-    p = passes if passes is not None else (nav.s.fusion.batch_passes if fusion else 1)
+    p = passes if passes is not None else (nav.s.fusion.batch_passes if fusion else nav.s.graph.batch_passes)
     return b.solve(nav.footprints, passes=p if nav.lidar is not None or fusion else 0, redecide=redecide,
                    rematch=fusion if rematch is None else rematch)
 

@@ -22,6 +22,7 @@ from .factors.imu import ImuNoise
 from .factors.robust import Kernel
 from .lidar.features import FeatureSettings
 from .lidar.odometry import OdometrySettings
+from .perception.cn0_model import Cn0Prior
 from .sim.scenario import CONFIG_DIR, builtin_or_path, load_yaml_model
 
 
@@ -129,6 +130,8 @@ class PerceptionSettings(_Model):
     wls_nc_restore: bool = True
     city_model_nlos: bool = True
     skyplots: int = Field(3, ge=0, le=20)
+    cn0_prior: Cn0Prior = Field(Cn0Prior(), description="the receiver's LOS C/N0 before any data (the "
+                                "envelope is learnt online from it): set your receiver's curve and weight")
 
 
 class CityNlos(str, Enum):
@@ -144,7 +147,10 @@ class FusionSettings(_Model):
     ``pseudorange_mode``: None uses double differences when there is a base station, else the
     (LiDAR-corrected) undifferenced pseudoranges. ``city_model_nlos``: which signals the model
     hides from the current antenna estimate are dropped ('uncorrected': those the LiDAR
-    perception did not correct). ``batch_passes``: match / solve rounds of ``fusion_batch``.
+    perception did not correct). ``batch_passes``: rounds of ``fusion_batch`` that re-decide NLOS and
+    re-match the city model at the smoothed poses before solving again (0: one solve on the online
+    navigator's decisions and matches; on the built-in canyon 0 / 1 / 3 rounds give 0.79 / 0.79 /
+    0.80 m in 1 / 30 / 114 s).
     ``covariance``: the calibrated city-model match covariance (``pgnss calibrate`` fits it).
     """
 
@@ -153,7 +159,7 @@ class FusionSettings(_Model):
     pseudorange_mode: Optional[PseudorangeMode] = None
     city_model_nlos: CityNlos = CityNlos.ALL
     use_city_model_priors: bool = True
-    batch_passes: int = Field(3, ge=1, le=20)
+    batch_passes: int = Field(0, ge=0, le=20)
     # opt-in: on the built-in canyon fusion_batch 0.75 -> 0.63 m, fusion_fixed_lag 0.79 -> 0.61 m
     imu: bool = Field(False, description="preintegrated IMU (the bag's imu topic) between epochs "
                       "instead of the constant-velocity model")
@@ -166,6 +172,25 @@ class FusionSettings(_Model):
     plots_every: int = Field(5, ge=1, description="covariance ellipse every n-th prior in the plot")
 
 
+class NavigatorOptions(_Model):
+    """How the online navigators start and search (``navigation.settings.NavigatorSettings``).
+
+    ``init_sigma_h_m``: horizontal uncertainty of the first snapshot fix (urban fixes are tens of
+    metres off: the NLOS decisions then use shadow matching over that uncertainty); ``search_m`` /
+    ``max_search_m``: the city-model search radius when no match was accepted for ``lost_after``
+    epochs (2.5 sigma of the prediction between the two); ``ahrs_attitude``: the IMU message's
+    orientation as the attitude walls are placed with; ``covariance``: the zero-delay output
+    carries the antenna covariance (an iSAM2 marginal, about 1 ms).
+    """
+
+    init_sigma_h_m: float = Field(20.0, gt=0)
+    search_m: float = Field(12.0, ge=0)
+    max_search_m: float = Field(24.0, ge=0)
+    lost_after: int = Field(5, ge=1)
+    ahrs_attitude: bool = True
+    covariance: bool = True
+
+
 class RunConfig(_Model):
     name: Optional[str] = None
     dataset: Dataset = Dataset()
@@ -175,6 +200,7 @@ class RunConfig(_Model):
     perception: PerceptionSettings = PerceptionSettings()
     fusion: FusionSettings = FusionSettings()
     ukf: UkfSettings = UkfSettings()
+    navigator: NavigatorOptions = NavigatorOptions()
     plots: bool = True
 
     @property

@@ -61,6 +61,9 @@ class MatchSettings(BaseModel):
     feature_inlier_m: float = 0.4
     min_features: int = 30
     max_sigma_m: float = 3.0
+    # starts of a search this far apart: the coarse level (first correspondence distance 4 m)
+    # converges from within about half of it
+    search_step_m: float = 8.0
 
 
 @dataclass

@@ -130,7 +130,7 @@ def dgnss(rover: CodeObservables, base: CodeObservables, base_pos_ecef_m: np.nda
     PgnssError
         if no rover epoch has a base epoch within ``max_age_s``.
     """
-    cfg = SppConfig(**{**cfg.__dict__, "iono": False})
+    cfg = cfg.model_copy(update={"iono": False})
     extra, var_extra, matched = record_corrections(rover, base, base_pos_ecef_m, cfg, max_age_s)
     n_unmatched = int(np.sum(~matched))
     if n_unmatched:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from ..frames import ecef_to_geodetic, rotation_enu_from_ecef
 from .atmosphere import (DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA, klobuchar_delay_m,
@@ -55,8 +56,9 @@ class Weighting(str, Enum):
     HERRERA = "herrera"
 
 
-@dataclass
-class SppConfig:
+class SppConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     """Settings of the snapshot solver.
 
     Attributes

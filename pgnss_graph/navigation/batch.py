@@ -27,7 +27,7 @@ from ..factors.lidar_odometry import lidar_odometry_factor
 from ..factors.pose_prior import position_prior_factor
 from ..factors.robust import robustify
 from ..trajectory import Trajectory
-from .lidar import CityModelMatcher, PriorMatch
+from .matching import CityModelMatcher, PriorMatch
 from .navigator import EpochRecord, Navigator
 from .nlos import EpochDecisions, NlosDecider
 from .settings import NavigatorSettings

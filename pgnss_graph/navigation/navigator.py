@@ -38,7 +38,8 @@ from ..lidar.odometry import RelativePose
 from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
-from .lidar import CityModelMatcher, LidarEpoch, PriorMatch
+from .lidar import LidarEpoch
+from .matching import CityModelMatcher, PriorMatch
 from .nlos import EpochDecisions, NlosDecider
 from .settings import NavigatorSettings
 
@@ -136,6 +137,7 @@ class Navigator:
         self._k_last = -1                        # epoch number of the last state
         self._sigma_h: float | None = None       # horizontal sigma of the last estimate (effective)
         self._last_prior = -10**9
+        self._last_search = -10**9
         self.history: list[NavEstimate] = []
         self.smoothed: dict[int, NavEstimate] = {}
         self.records: list[EpochRecord] = []
@@ -226,10 +228,13 @@ class Navigator:
         if self.matcher is not None and le is not None:
             d_ep_fr = self.lidar.epoch_to_frame(ep.t_s, le.t_ref_s)
             if d_ep_fr is not None:
-                lost = k - self._last_prior > self.s.lost_after
+                # lost: no accepted match for a while; a failed search waits as long again
+                lost = k - self._last_prior > self.s.lost_after and k - self._last_search > self.s.lost_after
                 sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
                 search = float(np.clip(2.5 * sig, self.s.search_m, self.s.max_search_m)) if lost else 0.0
                 pm = self.matcher.match(k, le, d_ep_fr, guess, search)
+                if lost:
+                    self._last_search = k
                 if pm is not None and pm.ok:
                     graph.add(self._prior_factor(pm, j))
                     self._last_prior = k

@@ -35,10 +35,10 @@ Everything comes from data at or before the epoch: the frame, the prediction, th
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from ..citymodel.footprints import Footprint
 from ..citymodel.mesh import extrude
@@ -106,10 +106,11 @@ class EpochDecisions:
         return correct_epoch(ep, self.excess_m, self.extra_var_m2)
 
 
-@dataclass
-class NlosSettings:
-    """How the decision is made (built from the run configuration's ``perception`` and ``fusion``)."""
+class NlosSettings(BaseModel):
+    """How the decision is made (built from the run configuration's ``perception`` and ``fusion``
+    by ``NavigatorSettings.nlos_settings``)."""
 
+    model_config = ConfigDict(extra="forbid")
     lidar: bool = True
     complete_with_city_model: bool = True
     use_city_model_heights: bool = True
@@ -117,9 +118,9 @@ class NlosSettings:
     cn0_deficit_db: float | None = 3.0
     default_height_m: float = 40.0
     fov_top_deg: float = 10.0
-    nlos: NlosConfig = dataclasses.field(default_factory=NlosConfig)
-    segmentation: SegmentationConfig = dataclasses.field(default_factory=SegmentationConfig)
-    surfaces: SurfaceConfig = dataclasses.field(default_factory=SurfaceConfig)
+    nlos: NlosConfig = NlosConfig()
+    segmentation: SegmentationConfig = SegmentationConfig()
+    surfaces: SurfaceConfig = SurfaceConfig()
     robust_share: float = 0.8
     shadow_above_sigma_m: float = 4.0
     cn0_only_deficit_db: float | None = 8.0

@@ -16,37 +16,22 @@ method                 LiDAR NLOS  odometry     city-model prior  drop model-blo
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
-
-from ..config import CityNlos, FusionSettings, PerceptionSettings
+from ..config import CityNlos, FusionSettings, NavigatorOptions, PerceptionSettings
 from ..estimators.settings import GraphSettings
-from ..perception.cn0_model import Cn0Prior, OnlineCn0Envelope
+from ..perception.cn0_model import OnlineCn0Envelope
 from ..perception.nlos import NlosConfig, NoReflector
 from .nlos import NlosSettings
 
 
-class Cn0PriorSettings(BaseModel):
-    """The LOS C/N0 curve assumed before any data (``perception.cn0_model.Cn0Prior``): set your
-    receiver's curve and a larger weight when you know it."""
-
-    model_config = ConfigDict(extra="forbid")
-    el_deg: tuple[float, ...] = Cn0Prior().el_deg
-    cn0_dbhz: tuple[float, ...] = Cn0Prior().cn0_dbhz
-    weight: float = Field(Cn0Prior().weight, ge=0, description="signals per elevation bin the prior is worth")
-
-
-class NavigatorSettings(BaseModel):
-    """Everything a navigator is configured with.
-
-    ``lidar_nlos``: LiDAR walls decide NLOS (needs a LiDAR); ``odometry``: LiDAR odometry factors
-    between epochs; ``city_model_priors``: scan-to-model position priors; ``drop_model_blocked``:
-    remove signals the city model blocks; ``imu``: preintegrated IMU between epochs instead of
-    the constant-velocity model; ``ahrs_attitude``: the IMU message's orientation as the attitude
-    the perception projects walls with; ``covariance``: the zero-delay output carries the
-    antenna covariance (an iSAM2 marginal, ~1 ms).
+class NavigatorSettings(NavigatorOptions):
+    """Everything a navigator is configured with: the run configuration's ``navigator`` options
+    (start-up, search; inherited), its ``graph``, ``perception`` and ``fusion`` blocks, and which
+    sensors this navigator uses: ``lidar_nlos`` (LiDAR walls decide NLOS; needs a LiDAR),
+    ``odometry`` (LiDAR odometry factors between epochs), ``city_model_priors`` (scan-to-model
+    position priors), ``drop_model_blocked`` (remove signals the city model blocks), ``imu``
+    (preintegrated IMU between epochs instead of the constant-velocity model).
     """
 
-    model_config = ConfigDict(extra="forbid")
     graph: GraphSettings = GraphSettings()
     perception: PerceptionSettings = PerceptionSettings()
     fusion: FusionSettings = FusionSettings()
@@ -55,14 +40,6 @@ class NavigatorSettings(BaseModel):
     city_model_priors: bool = False
     drop_model_blocked: CityNlos = CityNlos.NONE
     imu: bool = False
-    ahrs_attitude: bool = True
-    covariance: bool = True
-    search_m: float = Field(12.0, ge=0, description="city-model search radius when lost (at least)")
-    max_search_m: float = Field(24.0, ge=0, description="... and at most (2.5 sigma of the prediction between)")
-    init_sigma_h_m: float = Field(20.0, gt=0, description="horizontal sigma of the first fix (urban "
-                                  "snapshot fixes are tens of metres off)")
-    lost_after: int = Field(5, ge=1, description="epochs without an accepted prior before searching")
-    cn0_prior: Cn0PriorSettings = Cn0PriorSettings()
 
     @classmethod
     def gnss(cls, graph: GraphSettings | None = None, perception: PerceptionSettings | None = None,
@@ -90,8 +67,7 @@ class NavigatorSettings(BaseModel):
                             correction_sigma_m=p.correction_sigma_m))
 
     def envelope(self) -> OnlineCn0Envelope:
-        c = self.cn0_prior
-        return OnlineCn0Envelope(Cn0Prior(tuple(c.el_deg), tuple(c.cn0_dbhz), c.weight))
+        return OnlineCn0Envelope(self.perception.cn0_prior)
 
 
-__all__ = ["NavigatorSettings", "Cn0PriorSettings"]
+__all__ = ["NavigatorSettings"]

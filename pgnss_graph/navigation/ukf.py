@@ -22,7 +22,7 @@ from ..factors.geometry import ecef_T_enu
 from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
-from .lidar import CityModelMatcher
+from .matching import CityModelMatcher
 from .navigator import EpochRecord, NavEstimate
 from .nlos import NlosDecider
 from .settings import NavigatorSettings
@@ -66,6 +66,7 @@ class UkfNavigator:
         self._last_k = -1
         self._t_last: float | None = None
         self._last_prior = -10**9
+        self._last_search = -10**9
         self.counts = {"odometry": 0, "city_model": 0, "imu_orientation": 0, "dd": 0, "pr_diff": 0,
                        "rejected": 0, "excluded": 0, "resets": 0}
         self.nis: dict[str, list[float]] = {"odometry": [], "city_model": [], "imu_orientation": [], "gnss": []}
@@ -167,8 +168,14 @@ class UkfNavigator:
         if s.use_city_model and self.matcher is not None and le is not None:
             d_ep_fr = self.lidar.epoch_to_frame(ep0.t_s, le.t_ref_s)
             if d_ep_fr is not None:
-                lost = k - self._last_prior > self.front.lost_after
-                pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, self.front.search_m if lost else 0.0)
+                lost = (k - self._last_prior > self.front.lost_after
+                        and k - self._last_search > self.front.lost_after)
+                Pp = ukf.block_cov("p")
+                sig = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
+                search = float(np.clip(2.5 * sig, self.front.search_m, self.front.max_search_m)) if lost else 0.0
+                pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, search)
+                if lost:
+                    self._last_search = k
                 if pm is not None and pm.ok:
                     info = ukf.update_position_prior(pm.p_body_enu_m, pm.cov_enu_m2,
                                                      gate_probability=None if lost else s.gate_probability)

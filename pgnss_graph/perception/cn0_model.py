@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 
 @dataclass
@@ -46,8 +47,7 @@ class Cn0Envelope:
         return np.where(np.isfinite(d), d, 0.0)
 
 
-@dataclass
-class Cn0Prior:
+class Cn0Prior(BaseModel):
     """What the receiver's line-of-sight C/N0 is believed to be before any data: ``cn0_dbhz`` at
     ``el_deg`` (interpolated), held with the weight of ``weight`` signals per elevation bin.
 
@@ -56,9 +56,10 @@ class Cn0Prior:
     its curve (for example a geodetic receiver's, a few dB higher) and a larger weight.
     """
 
+    model_config = ConfigDict(extra="forbid")
     el_deg: tuple[float, ...] = (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0)
     cn0_dbhz: tuple[float, ...] = (34.0, 37.6, 41.0, 43.9, 46.1, 47.5, 48.0)
-    weight: float = 20.0
+    weight: float = Field(20.0, ge=0, description="signals per elevation bin the prior is worth")
 
 
 class OnlineCn0Envelope:

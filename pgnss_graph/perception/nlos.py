@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from ..citymodel.mesh import Walls
 from ..citymodel.reflection import specular_reflections
@@ -26,8 +27,9 @@ class NoReflector(str, Enum):
     DOWNWEIGHT = "downweight"
 
 
-@dataclass
-class NlosConfig:
+class NlosConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     margin_deg: float = 0.0
     no_reflector: NoReflector = NoReflector.EXCLUDE
     downweight_sigma_m: float = 30.0

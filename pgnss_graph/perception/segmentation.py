@@ -12,13 +12,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from ..open3d_loader import open3d
 from .plane_fit import ransac_plane
 
 
-@dataclass
-class SegmentationConfig:
+class SegmentationConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     voxel_m: float = 0.25
     ground_distance_m: float = 0.25
     ground_max_tilt_deg: float = 10.0

@@ -14,14 +14,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from ..citymodel.mesh import Walls
 from .plane_fit import ransac_plane
 from .segmentation import Cluster
 
 
-@dataclass
-class SurfaceConfig:
+class SurfaceConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     min_length_m: float = 4.0
     min_height_m: float = 2.5
     min_inliers: int = 25

@@ -209,9 +209,10 @@ class Stages:
 
     def navigator_settings(self, kind: str) -> NavigatorSettings:
         cfg = self.cfg
+        opts = cfg.navigator.model_dump()
         if kind == "fusion":
-            return NavigatorSettings.fusion_of(self.fusion_graph_settings(), cfg.perception, cfg.fusion)
-        return NavigatorSettings.gnss(cfg.graph, cfg.perception)
+            return NavigatorSettings.fusion_of(self.fusion_graph_settings(), cfg.perception, cfg.fusion, **opts)
+        return NavigatorSettings.gnss(cfg.graph, cfg.perception, **opts)
 
     def _events(self, lidar: RecordedLidar | None, imu: bool = True):
         return replay(self.gnss().events, lidar.events() if lidar is not None else None,
@@ -284,7 +285,8 @@ class Stages:
             est = b.solve(nav.footprints, passes=self.cfg.fusion.batch_passes, redecide=True, rematch=True,
                           progress=lambda x: self.progress(name, x))
         else:
-            est = b.solve(nav.footprints, passes=1 if nav.lidar is not None else 0, redecide=True,
+            est = b.solve(nav.footprints, passes=self.cfg.graph.batch_passes if nav.lidar is not None else 0,
+                          redecide=True,
                           progress=lambda x: self.progress(name, x))
         self.navigators[name] = b
         return est

@@ -14,7 +14,8 @@ from scipy.linalg import block_diag
 from pgnss_graph.datasets.ros_messages import gps_to_unix_ns
 from pgnss_graph.datasets.rosbag_source import ImuSeries
 from pgnss_graph.navigation.events import GnssEvent
-from pgnss_graph.navigation.lidar import LidarEpoch, PriorMatch
+from pgnss_graph.navigation.lidar import LidarEpoch
+from pgnss_graph.navigation.matching import PriorMatch
 from pgnss_graph.navigation.settings import NavigatorSettings
 from pgnss_graph.navigation.sources import replay
 from pgnss_graph.navigation.ukf import UkfNavigator

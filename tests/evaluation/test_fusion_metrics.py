@@ -11,7 +11,7 @@ from scipy.stats import chi2
 
 from pgnss_graph.evaluation.fusion_metrics import match_errors, match_summary, odometry_errors, truth_body_enu
 from pgnss_graph.evaluation.trajectory_io import Trajectory
-from pgnss_graph.navigation.lidar import PriorMatch
+from pgnss_graph.navigation.matching import PriorMatch
 from pgnss_graph.frames import EnuFrame
 from pgnss_graph.lidar.odometry import RelativePose
 
