@@ -143,10 +143,12 @@ def navigator(ds: LoadedDataset, kind: str = "fusion", settings: NavigatorSettin
 
 def ukf(ds: LoadedDataset, lidar=None) -> UkfNavigator:
     """The reference UKF on the fusion navigator's front end (push the same events)."""
+    front = navigator_settings(ds, "fusion")
     if lidar is None and ds.has_lidar:
         f = ds.config.fusion
-        lidar = LiveLidar(ds.data.T_body_lidar, f.odometry, LidarProducts(True, True), f.features)
-    return UkfNavigator(ds.config.ukf, navigator_settings(ds, "fusion"), ds.platform(), ds.footprints, lidar)
+        lidar = LiveLidar(ds.data.T_body_lidar, f.odometry, LidarProducts(walls=front.lidar_nlos, scan=True),
+                          f.features)
+    return UkfNavigator(ds.config.ukf, front, ds.platform(), ds.footprints, lidar)
 
 
 def solve_batch(nav: Navigator, passes: int | None = None, redecide: bool = True, rematch: bool | None = None

@@ -149,8 +149,8 @@ class FusionSettings(_Model):
     hides from the current antenna estimate are dropped ('uncorrected': those the LiDAR
     perception did not correct). ``batch_passes``: rounds of ``fusion_batch`` that re-decide NLOS and
     re-match the city model at the smoothed poses before solving again (0: one solve on the online
-    navigator's decisions and matches; on the built-in canyon 0 / 1 / 3 rounds give 0.79 / 0.79 /
-    0.80 m in 1 / 30 / 114 s).
+    navigator's decisions and matches). Chosen on the calibration canyon: 0 / 1 / 2 rounds give
+    0.778 / 0.775 / 0.757 m in 1 / 30 / 61 s, a gain not worth a minute of the main job.
     ``covariance``: the calibrated city-model match covariance (``pgnss calibrate`` fits it).
     """
 
@@ -159,6 +159,10 @@ class FusionSettings(_Model):
     pseudorange_mode: Optional[PseudorangeMode] = None
     city_model_nlos: CityNlos = CityNlos.ALL
     use_city_model_priors: bool = True
+    # the LiDAR walls (Wen et al.) add nothing where the city model already drops what it blocks:
+    # on the calibration canyon fusion_fixed_lag 0.883 / 0.886 m zero-delay with / without them,
+    # 0.744 / 0.747 m smoothed, and without them each epoch saves the wall detection (~55 ms)
+    lidar_nlos: bool = Field(False, description="LiDAR walls decide NLOS in the fusion too")
     batch_passes: int = Field(0, ge=0, le=20)
     # opt-in: on the built-in canyon fusion_batch 0.75 -> 0.63 m, fusion_fixed_lag 0.79 -> 0.61 m
     imu: bool = Field(False, description="preintegrated IMU (the bag's imu topic) between epochs "

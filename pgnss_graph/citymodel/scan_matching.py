@@ -50,7 +50,10 @@ class MatchSettings(BaseModel):
     radius_m: float = 50.0
     scan_voxel_m: float = 0.8
     max_correspondence_m: tuple[float, ...] = (4.0, 1.6, 0.8)
-    iterations: int = 15
+    # ICP iterations per level (with the convergence stop below): on the calibration canyon 10
+    # match as well as 15 (fusion 0.883 vs 0.862 m zero-delay, 0.744 vs 0.740 m smoothed) in 80 %
+    # of the time
+    iterations: int = 10
     # ICP stops when fitness and RMSE change by less than this (relative): on the built-in canyon
     # 1e-4 matches as often and as well as running the 15 iterations out, in 2/3 of the time
     relative_change: float = 1e-4
@@ -61,9 +64,11 @@ class MatchSettings(BaseModel):
     feature_inlier_m: float = 0.4
     min_features: int = 30
     max_sigma_m: float = 3.0
-    # starts of a search this far apart: the coarse level (first correspondence distance 4 m)
-    # converges from within about half of it
-    search_step_m: float = 8.0
+    # starts of a search this far apart: the farthest point from a start of the grid, step / sqrt(2),
+    # stays within the coarse level's first correspondence distance (4 m). Measured on the short
+    # drive's UKF start: 8 m steps miss the basin (14.2 m mean), 5.5 and 4 m find it (7.0 m).
+    search_step_m: float = 5.5
+    search_keep: int = 4  # starts of a search that run in full after the coarse screen
 
 
 @dataclass
@@ -163,8 +168,12 @@ def _level_on_ground(T: np.ndarray, pts: np.ndarray, ground_z_m: float) -> np.nd
 
 
 def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: np.ndarray,
-               features: Features | None = None, feat_settings: FeatureSettings | None = None) -> ModelMatch:
-    """Register a scan (LiDAR frame, (n, 3)) against the model from an initial guess."""
+               features: Features | None = None, feat_settings: FeatureSettings | None = None,
+               levels: tuple[float, ...] | None = None) -> ModelMatch:
+    """Register a scan (LiDAR frame, (n, 3)) against the model from an initial guess.
+
+    ``levels``: correspondence distances to run (default ``max_correspondence_m``, coarse to fine;
+    a search screens its starts with the coarsest alone)."""
     o3d = open3d()
     s = model.s
     reg = o3d.pipelines.registration
@@ -183,7 +192,7 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
     src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(s.scan_voxel_m)
     T = T0.copy()
     res = None
-    for dist in s.max_correspondence_m:
+    for dist in (levels or s.max_correspondence_m):
         est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=max(s.tukey_k_m, 0.5 * dist)))
         res = reg.registration_icp(src, tgt, dist, T, est,
                                    reg.ICPConvergenceCriteria(relative_fitness=s.relative_change,
@@ -197,9 +206,9 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
         out.ok, out.reason = False, "ICP returned a non-finite pose"
     elif fitness < s.min_fitness:
         out.ok, out.reason = False, f"fitness {fitness:.2f} < {s.min_fitness}"
-    elif rmse > s.max_rmse_ratio * s.max_correspondence_m[-1]:
+    elif rmse > s.max_rmse_ratio * (levels or s.max_correspondence_m)[-1]:
         out.ok, out.reason = False, (f"inlier RMSE {rmse:.2f} m > {s.max_rmse_ratio} x the "
-                                     f"{s.max_correspondence_m[-1]} m correspondence distance")
+                                     f"{(levels or s.max_correspondence_m)[-1]} m correspondence distance")
     elif jump > s.max_jump_m:
         out.ok, out.reason = False, f"jump {jump:.1f} m from the guess > {s.max_jump_m} m"
     if features is not None:

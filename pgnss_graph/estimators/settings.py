@@ -48,7 +48,7 @@ class GraphSettings(BaseModel):
     clock_jump_threshold_s: float = Field(1e-5, gt=0)
     isam2_iterations: int = Field(2, ge=1, le=20)
     batch_max_iterations: int = Field(50, ge=1)
-    batch_passes: int = Field(0, ge=0, le=20, description="fgo_batch rounds re-deciding NLOS at the smoothed "
-                              "poses before solving again (0: on the navigator's decisions; built-in canyon "
-                              "0 / 1 rounds: 2.08 / 2.18 m)")
+    # chosen on the calibration canyon (seed 3): 0 / 1 / 2 rounds 1.57 / 1.49 / 1.36 m in 3 / 11 / 20 s
+    batch_passes: int = Field(2, ge=0, le=20, description="fgo_batch rounds re-deciding NLOS at the smoothed "
+                              "poses before solving again (0: one solve on the navigator's decisions)")
     marginals: bool = True

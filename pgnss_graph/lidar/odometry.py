@@ -24,7 +24,7 @@ from typing import Callable, Iterable
 
 import gtsam
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from ..datasets.ros_messages import unix_ns_to_gps
 from ..datasets.rosbag_source import PointCloudFrame
@@ -45,11 +45,17 @@ class OdometrySettings(BaseModel):
 
     max_range_m: float = 100.0
     min_range_m: float = 1.0
-    # KISS-ICP's default is max range / 100 (1 m here); 1.5 m registers a frame in 18 instead of
-    # 30 ms on the built-in canyon with the same per-frame translation error (median 1.4 cm,
-    # p95 5 cm against truth over 20 s; net distance error 0.73 vs 0.59 m over 124 m).
-    # None: KISS-ICP's default.
-    voxel_size_m: float | None = 1.5
+    # KISS-ICP's defaults are voxels of max range / 100 (1 m here), 20 points per voxel and a
+    # convergence threshold of 1e-4. On one core of the built-in canyon (300 frames, 164 m against
+    # truth) they register a frame in 36 ms; 2 m voxels, 10 points and 5e-4 in 20 ms with the same
+    # per-frame translation error (median 1.8 vs 2.0 cm, p95 16 vs 17 cm; net distance error 0.34
+    # vs 0.27 m). None: KISS-ICP's default.
+    voxel_size_m: float | None = 2.0
+    max_points_per_voxel: int = 10
+    convergence_criterion: float = 5e-4
+    # measured on the calibration canyon: every 2nd frame of 10 Hz raises fusion_fixed_lag's
+    # zero-delay error from 0.89 to 1.22 m (smoothed 0.75 -> 1.10 m); 1 is the default
+    every_nth_frame: int = Field(1, ge=1, description="register every n-th frame of the source (1: all)")
     deskew: bool = True
     min_points: int = 500
     max_gap_s: float = 0.5
@@ -196,12 +202,16 @@ class KissIcpOdometry:
             cfg.mapping.voxel_size = s.voxel_size_m
         elif cfg.mapping.voxel_size is None:
             cfg.mapping.voxel_size = s.max_range_m / 100.0
+        cfg.mapping.max_points_per_voxel = s.max_points_per_voxel
+        cfg.registration.convergence_criterion = s.convergence_criterion
         self._icp = KissICP(cfg)
         self.poses = FramePoses()
         self._seconds: list[float] = []
 
     def register(self, fr: PointCloudFrame, index: int) -> tuple[np.ndarray, np.ndarray | None] | None:
         s = self.s
+        if index % s.every_nth_frame:
+            return None  # decimated by configuration, not a bad frame
         pts = np.asarray(fr.points, float)
         ok = np.isfinite(pts).all(axis=1)
         rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)

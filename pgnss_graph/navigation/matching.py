@@ -67,8 +67,9 @@ class CityModelMatcher:
               search_m: float = 0.0) -> PriorMatch | None:
         """Match at epoch k. ``d_ep_fr``: (4, 4) LiDAR motion from the epoch to the frame time.
         ``search_m`` > 0 (no recent prior: start-up, or lost) also starts ICP from a grid of
-        horizontal offsets within that radius (Shetty & Gao, Fig. 5) and keeps the gated match
-        with the highest fitness; the jump gate grows by the radius."""
+        horizontal offsets within that radius (Shetty & Gao, Fig. 5), screened by the coarsest
+        level alone; the ``search_keep`` starts fitting best there run in full, and the gated
+        match with the highest fitness is kept; the jump gate grows by the radius."""
         if le is None or le.scan_m is None:
             return None
         t_start = time.perf_counter()
@@ -77,8 +78,16 @@ class CityModelMatcher:
         offsets = [np.zeros(2)]
         if search_m > 0:
             step = max(s.search_step_m, 1.0)
-            g = np.arange(-search_m, search_m + 1e-9, step)
+            g = step * np.arange(-np.floor(search_m / step), np.floor(search_m / step) + 1)  # centred on 0
             offsets += [np.array([a, b]) for a in g for b in g if 0 < np.hypot(a, b) <= search_m + 1e-9]
+            if len(offsets) > s.search_keep:
+                coarse = []
+                for off in offsets:
+                    G_try = G.copy()
+                    G_try[:2, 3] += off
+                    coarse.append(match_scan(self.model, le.scan_m, G_try, None, None,
+                                             levels=s.max_correspondence_m[:1]).fitness)
+                offsets = [offsets[i] for i in np.argsort(coarse)[::-1][: s.search_keep]]
         best = None
         for off in offsets:
             G_try = G.copy()

@@ -53,7 +53,7 @@ class NavigatorSettings(NavigatorOptions):
         """GNSS + LiDAR odometry + city-model priors + ray-cast NLOS: ``fusion_fixed_lag``."""
         f = fusion or FusionSettings()
         return cls(graph=graph or GraphSettings(), perception=perception or PerceptionSettings(), fusion=f,
-                   odometry=True, city_model_priors=f.use_city_model_priors,
+                   odometry=True, city_model_priors=f.use_city_model_priors, lidar_nlos=f.lidar_nlos,
                    drop_model_blocked=f.city_model_nlos, imu=f.imu, **kw)
 
     def nlos_settings(self) -> NlosSettings:
