@@ -70,6 +70,11 @@ class LoadedDataset:
     def has_lidar(self) -> bool:
         return self.data.has_lidar
 
+    @property
+    def satellites_csv(self):
+        """The simulator's per-signal truth (``satellites.csv``), or None for real data."""
+        return self.data.satellites_csv
+
     def gnss(self):
         """The GNSS events and the observables they index (``navigation.sources.GnssInputs``)."""
         return self._stages.gnss()
@@ -93,8 +98,9 @@ class LoadedDataset:
 
     def recorded_lidar(self) -> RecordedLidar | None:
         """The LiDAR pass recorded once and cached (odometry, walls, scans): a faster stand-in for
-        :class:`LiveLidar` when the same data are run many times; use with
-        ``events(lidar=False)`` plus :meth:`recorded_events`."""
+        :class:`LiveLidar` when the same data are run many times. It keeps the state of the replay
+        (which frames have arrived), so each navigator takes its own, with its own
+        :meth:`recorded_events`."""
         if not self.has_lidar:
             return None
         return RecordedLidar(self._stages.recording(), self.data.T_body_lidar, self.config.fusion.odometry)
@@ -151,12 +157,16 @@ def ukf(ds: LoadedDataset, lidar=None) -> UkfNavigator:
     return UkfNavigator(ds.config.ukf, front, ds.platform(), ds.footprints, lidar)
 
 
-def solve_batch(nav: Navigator, passes: int | None = None, redecide: bool = True, rematch: bool | None = None
-                ) -> Trajectory:
-    """The offline batch on what a navigator's front end produced (it looks ahead)."""
+def solve_batch(nav: Navigator, passes: int | None = None, redecide: bool = True, rematch: bool | None = None,
+                settings: NavigatorSettings | None = None) -> Trajectory:
+    """The offline batch on what a navigator's front end produced (it looks ahead). ``passes``:
+    rounds re-deciding NLOS (and, for the fusion, re-matching) at the smoothed poses (default: the
+    navigator's ``graph.batch_passes`` / ``fusion.batch_passes``); ``settings``: other noise models
+    or kernels for the same records."""
     fusion = nav.matcher is not None
-    b = OfflineBatch(nav, "fusion_batch" if fusion else "fgo_batch")
-    p = passes if passes is not None else (nav.s.fusion.batch_passes if fusion else nav.s.graph.batch_passes)
+    b = OfflineBatch(nav, "fusion_batch" if fusion else "fgo_batch", settings)
+    ss = settings or nav.s
+    p = passes if passes is not None else (ss.fusion.batch_passes if fusion else ss.graph.batch_passes)
     return b.solve(nav.footprints, passes=p if nav.lidar is not None or fusion else 0, redecide=redecide,
                    rematch=fusion if rematch is None else rematch)
 

@@ -72,3 +72,50 @@ def test_nav_that_does_not_cover_the_observations(tmp_path):
     r = pgnss("spp", obs, nav, "--out", tmp_path / "x.csv")
     assert r.returncode == 1 and "no observation can be used" in r.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_plain_progress_prints_a_line_per_stage_and_every_ten_percent():
+    import io
+
+    from pgnss_graph.cli import PlainProgress
+
+    out = io.StringIO()
+    p = PlainProgress(out, {"gnss": "GNSS signals"})
+    p("gnss", 0.0)
+    for i in range(1, 101):
+        p("gnss", i / 100)
+    p("lidar", 0.0)
+    p("lidar", 0.55)
+    lines = out.getvalue().splitlines()
+    assert lines[0].endswith("GNSS signals: started")
+    assert sum("GNSS signals:" in ln and " %" in ln for ln in lines) == 10  # 10 %, 20 %, ... 100 %
+    assert "100 %" in lines[10] and "remaining" in lines[10]
+    assert lines[11].endswith("lidar: started") and "55 %" in lines[12]
+
+
+def test_run_shows_stage_lines_when_its_output_goes_to_a_file(tmp_path, monkeypatch):
+    """``pgnss run > log 2>&1``: plain stage lines while it runs (issue 16); ``-q`` silences them."""
+    import yaml
+
+    from pgnss_graph.sim.scenario import CONFIG_DIR
+
+    monkeypatch.setenv("PGNSS_CACHE_DIR", str(tmp_path / "cache"))
+    sc = yaml.safe_load(open(CONFIG_DIR / "short_test.yaml"))
+    sc["vehicle"].update(duration_s=6.0, start_wait_s=1.0)
+    sc["lidar"] = {"columns": 32}
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(sc))
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump({"name": "tiny", "methods": ["wls", "fgo_fixed_lag"],
+                                                       "dataset": {"kind": "simulated", "scenario": "tiny.yaml"},
+                                                       "plots": False}))
+    log = tmp_path / "log"
+    with open(log, "w") as f:
+        r = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", str(tmp_path / "run.yaml"), "--out",
+                            str(tmp_path / "o")], stdout=f, stderr=subprocess.STDOUT, timeout=600)
+    text = log.read_text()
+    assert r.returncode == 0, text
+    assert "simulate: world: started" in text or "simulate:" in text
+    assert "fgo_fixed_lag: started" in text and " %  elapsed" in text
+    assert "Traceback" not in text
+    q = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", str(tmp_path / "run.yaml"), "--out",
+                        str(tmp_path / "o2"), "-q"], capture_output=True, text=True, timeout=600)
+    assert q.returncode == 0 and "started" not in q.stderr

@@ -167,13 +167,9 @@ def batch_variant(nav, label: str, settings=None, passes: int | None = None, red
     """
     s = settings if settings is not None else nav.s
     if passes is None:
-        import copy
-
         from ..api import solve_batch
 
-        view = copy.copy(nav)  # the same records, front end and smoother history; only the settings differ
-        view.s = s
-        tr = solve_batch(view, redecide=redecide)
+        tr = solve_batch(nav, redecide=redecide, settings=s)
         tr.source = label
     else:
         from ..navigation.batch import OfflineBatch

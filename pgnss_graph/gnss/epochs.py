@@ -117,17 +117,20 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
                  elev_mask_deg: float = 15.0, cn0_mask_dbhz: float = 0.0, sigma0_m: float = 3.0,
                  doppler_sigma_m_s: float = 0.15, base_corr_m: np.ndarray | None = None,
                  base_var_m2: np.ndarray | None = None, interval_s: float | None = None,
-                 x0_ecef_m: np.ndarray | None = None) -> list[GnssEpoch]:
+                 x0_ecef_m: np.ndarray | None = None, intervals_s: np.ndarray | None = None,
+                 first_index: int = 0, first_record: int = 0) -> list[GnssEpoch]:
     """One :class:`GnssEpoch` per receiver epoch (epochs without usable satellites are kept, empty).
 
     Every epoch is built from its own records and what came before it (causal): the time grid
     from ``interval_s`` (the header's INTERVAL) or :func:`causal_intervals_s`, the atmosphere at
     the epoch's snapshot fix, the last earlier one, or ``x0_ecef_m`` before the first fix.
     ``base_corr_m``/``base_var_m2`` are per-rover-record base corrections (NaN: none) from
-    :func:`pgnss_graph.gnss.dgnss.record_corrections`.
+    :func:`pgnss_graph.gnss.dgnss.record_corrections`. A live stream builds one epoch at a time
+    (``navigation.sources.GnssEventBuilder``): it passes the epoch's grid in ``intervals_s``, its
+    last fix as ``x0_ecef_m``, and the numbers of the epochs and records before it.
     """
     tags = gps_seconds(co.epoch_week, co.epoch_tow_s)
-    interval = causal_intervals_s(tags, interval_s)
+    interval = np.asarray(intervals_s, float) if intervals_s is not None else causal_intervals_s(tags, interval_s)
     nominal = np.round(tags / interval) * interval
     offset_s = tags - nominal
     alpha, beta = DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA
@@ -175,7 +178,7 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
         a, b = starts[e], starts[e + 1]
         m = np.nonzero(ok[a:b])[0] + a
         out.append(GnssEpoch(
-            index=e, t_s=float(nominal[e]), sat=co.sat[m], system=co.system[m], pr_m=pr[m],
+            index=first_index + e, t_s=float(nominal[e]), sat=co.sat[m], system=co.system[m], pr_m=pr[m],
             pr_sigma_m=sigma0_m * np.sqrt(q[m]), sat_pos_ecef_m=co.sat_pos_ecef_m[m],
             sat_vel_ecef_m_s=co.sat_vel_ecef_m_s[m], sat_clk_s=co.sat_clk_s[m],
             sat_clk_drift_s_s=co.sat_clk_drift_s_s[m], rate_m_s=rate[m], rate_sigma_m_s=rate_sigma[m],
@@ -184,7 +187,7 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
             spp_ecef_m=sol.pos_ecef_m[e].copy(),
             spp_clock_s={s: float(clk_s[s][e]) for s in systems},
             sd_m=None if sd is None else sd[m], sd_sigma_m=None if sd_sig is None else sd_sig[m],
-            correction_m=np.zeros(m.size), rec_index=m))
+            correction_m=np.zeros(m.size), rec_index=first_record + m))
     return out
 
 

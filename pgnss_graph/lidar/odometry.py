@@ -46,11 +46,12 @@ class OdometrySettings(BaseModel):
     max_range_m: float = 100.0
     min_range_m: float = 1.0
     # KISS-ICP's defaults are voxels of max range / 100 (1 m here), 20 points per voxel and a
-    # convergence threshold of 1e-4. On one core of the built-in canyon (300 frames, 164 m against
-    # truth) they register a frame in 36 ms; 2 m voxels, 10 points and 5e-4 in 20 ms with the same
-    # per-frame translation error (median 1.8 vs 2.0 cm, p95 16 vs 17 cm; net distance error 0.34
-    # vs 0.27 m). None: KISS-ICP's default.
-    voxel_size_m: float | None = 2.0
+    # convergence threshold of 1e-4: on one core of the built-in canyon (300 frames, 164 m against
+    # truth) 36 ms a frame. 1.5 m voxels, 10 points and 5e-4: 30 ms with the same per-frame
+    # translation error (median 1.8 vs 2.0 cm, p95 16 vs 18 cm). 2 m voxels would take 20 ms, but
+    # on the real KITTI frames (tests/lidar/test_odometry.py) one step then comes out 14 % short
+    # of the others (1.5 m: within 4.4 %, KISS-ICP's defaults 6.1 %). None: KISS-ICP's default.
+    voxel_size_m: float | None = 1.5
     max_points_per_voxel: int = 10
     convergence_criterion: float = 5e-4
     # measured on the calibration canyon: every 2nd frame of 10 Hz raises fusion_fixed_lag's

@@ -75,6 +75,85 @@ def gnss_inputs(rover: Observations, nav: NavData, systems: str, graph: GraphSet
     return GnssInputs([GnssEvent(e.t_s, e) for e in epochs], rc, bc, wls, list(wls.clock_systems))
 
 
+class GnssEventBuilder:
+    """GNSS events one receiver epoch at a time, for a live stream: feed each rover epoch as it
+    arrives (``event``) and each base epoch (``push_base``); the result is the event
+    :func:`gnss_inputs` makes of that epoch from a whole file, exactly (``tests/navigation``).
+
+    Parameters
+    ----------
+    nav : the broadcast ephemerides received so far (a ``NavData``)
+    systems : constellation letters;  graph : the measurement model's settings (masks, sigmas)
+    base_pos_ecef_m : (3,) the base antenna, when base epochs are pushed
+    x0_ecef_m : (3,) an approximate position (RINEX header) for the atmosphere before the first fix
+    interval_s : the receiver's observation interval when known (else learnt from the tags)
+    """
+
+    def __init__(self, nav: NavData, systems: str, graph: GraphSettings | None = None, spp: SppConfig | None = None,
+                 base_pos_ecef_m: np.ndarray | None = None, x0_ecef_m: np.ndarray | None = None,
+                 interval_s: float | None = None, max_base_epochs: int = 60) -> None:
+        self.nav, self.systems = nav, systems
+        self.g = graph or GraphSettings()
+        self.spp = spp or SppConfig.for_method("wls")
+        self.base_pos = None if base_pos_ecef_m is None else np.asarray(base_pos_ecef_m, float)
+        self.x0 = None if x0_ecef_m is None else np.asarray(x0_ecef_m, float)
+        self.last_fix = self.x0
+        self.interval_s = interval_s
+        self._tags: list[float] = []
+        self._base: list[CodeObservables] = []
+        self._max_base = max_base_epochs
+        self.n_epochs = 0
+        self.n_records = 0
+
+    def push_base(self, base_epoch: Observations) -> None:
+        """A base-station epoch (one epoch of ``Observations``), as it arrives."""
+        self._base.append(code_observables(base_epoch, self.nav, self.systems))
+        self._base = self._base[-self._max_base:]
+
+    def event(self, rover_epoch: Observations) -> GnssEvent:
+        """The event of one rover epoch (one epoch of ``Observations``)."""
+        from ..gnss.epochs import causal_intervals_s
+        from ..gnss.time import gps_seconds
+
+        g = self.g
+        rc = code_observables(rover_epoch, self.nav, self.systems)
+        t = float(gps_seconds(rc.epoch_week, rc.epoch_tow_s)[0])
+        if len(self._tags) <= 10:
+            self._tags.append(t)
+        iv = causal_intervals_s(np.array(self._tags), self.interval_s)[-1:]
+        wls = solve_snapshot(rc, self.spp, self.nav, x0_ecef_m=self.x0, method="wls")
+        corr = var = None
+        if self._base and self.base_pos is not None:
+            bc = _concat(self._base)
+            corr, var, _ = record_corrections(rc, bc, self.base_pos, SppConfig(elev_mask_deg=g.elev_mask_deg,
+                                                                                iono=False), causal=True)
+        (ep,) = build_epochs(rc, wls, self.nav, g.elev_mask_deg, g.cn0_mask_dbhz, g.pseudorange_sigma0_m,
+                             g.doppler_sigma_m_s, corr, var, x0_ecef_m=self.last_fix, intervals_s=iv,
+                             first_index=self.n_epochs, first_record=self.n_records)
+        if np.isfinite(wls.pos_ecef_m[0]).all():
+            self.last_fix = wls.pos_ecef_m[0].copy()
+        self.n_epochs += 1
+        self.n_records += int(rc.pr_m.size)
+        return GnssEvent(ep.t_s, ep)
+
+
+def _concat(parts: list[CodeObservables]) -> CodeObservables:
+    """Code observables of consecutive single epochs joined into one (epochs renumbered)."""
+    import dataclasses
+
+    rec = {f.name: [] for f in dataclasses.fields(CodeObservables) if f.name not in ("epoch_week", "epoch_tow_s",
+                                                                                      "source")}
+    weeks, tows = [], []
+    for i, p in enumerate(parts):  # each part holds one epoch (number 0)
+        for name in rec:
+            v = getattr(p, name)
+            rec[name].append(v + i if name == "epoch" else v)
+        weeks.append(p.epoch_week)
+        tows.append(p.epoch_tow_s)
+    return CodeObservables(**{k: np.concatenate(v) for k, v in rec.items()}, epoch_week=np.concatenate(weeks),
+                           epoch_tow_s=np.concatenate(tows), source=parts[0].source if parts else "")
+
+
 def lidar_events(source: str | Path, topic: str = "/lidar/points", rate_hz: float = 10.0) -> Iterator[LidarEvent]:
     """LiDAR frames of a bag, KITTI or PCD source as events (stamp: sweep start, GPS seconds)."""
     from ..datasets.lidar_files import iter_frames
@@ -102,4 +181,4 @@ def replay(gnss: Iterable[GnssEvent], lidar: Iterable[LidarEvent] | None = None,
         yield ev
 
 
-__all__ = ["GnssInputs", "gnss_inputs", "lidar_events", "replay"]
+__all__ = ["GnssInputs", "gnss_inputs", "GnssEventBuilder", "lidar_events", "replay"]

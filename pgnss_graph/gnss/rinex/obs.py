@@ -90,6 +90,16 @@ class Observations:
     lli: dict[str, np.ndarray]
     warnings: list[str] = field(default_factory=list)
 
+    def epochs(self, start: int, stop: int | None = None) -> "Observations":
+        """The epochs ``start:stop`` as observations of their own (what a receiver streams one
+        epoch at a time); records keep their order."""
+        stop = self.n_epochs if stop is None else stop
+        m = (self.rec_epoch >= start) & (self.rec_epoch < stop)
+        return Observations(self.header, self.epoch_week[start:stop], self.epoch_tow_s[start:stop],
+                            self.epoch_flag[start:stop], self.epoch_clock_offset_s[start:stop],
+                            self.rec_epoch[m] - start, self.rec_sat[m], {k: v[m] for k, v in self.values.items()},
+                            {k: v[m] for k, v in self.lli.items()}, [])
+
     @property
     def path(self) -> Path:
         return self.header.path
