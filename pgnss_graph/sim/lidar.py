@@ -109,7 +109,7 @@ class LidarModel:
         dl = np.broadcast_to(self.dirs_lidar, (nb, nc, 3)).reshape(-1, 3)[ok]
         p = r[:, None] * dl
         lab = labels[ok]
-        refl = np.vectorize(REFLECTIVITY.get, otypes=[float])(lab) if lab.size else np.zeros(0)
+        refl = _REFL_TABLE[lab]  # labels are 0..6 here (a finite hit)
         inten = refl * np.clip(cos_inc[ok], 0.05, 1.0) * (1.0 - 0.4 * r / cfg.max_range_m)
         inten = np.clip(inten + rng.normal(0.0, 2.0, lab.size), 0.0, 255.0)
         ring = np.repeat(np.arange(nb, dtype=np.uint16), nc)[ok]
