@@ -22,6 +22,7 @@ from .factors.imu import ImuNoise
 from .factors.robust import Kernel
 from .lidar.features import FeatureSettings
 from .lidar.odometry import OdometrySettings
+from .methods import Method
 from .perception.cn0_model import Cn0Prior
 from .sim.scenario import CONFIG_DIR, builtin_or_path, load_yaml_model
 
@@ -29,18 +30,6 @@ from .sim.scenario import CONFIG_DIR, builtin_or_path, load_yaml_model
 class DatasetKind(str, Enum):
     SIMULATED = "simulated"
     RINEX = "rinex"
-
-
-class Method(str, Enum):
-    LS = "ls"
-    WLS = "wls"
-    WLS_NC = "wls_nc"
-    DGNSS = "dgnss"
-    FGO_BATCH = "fgo_batch"
-    FGO_FIXED_LAG = "fgo_fixed_lag"
-    FUSION_BATCH = "fusion_batch"
-    FUSION_FIXED_LAG = "fusion_fixed_lag"
-    UKF = "ukf"
 
 
 class _Model(BaseModel):

@@ -37,18 +37,11 @@ from .constants import C_M_S, F_L1_HZ
 from .geometry import geometric_range_m
 from .observables import RECORD_REASONS, CodeObservables
 from .rinex.nav import NavData
+from ..methods import SNAPSHOT_METHODS, Method
 from .stats import chi2_isf
 from .weighting import herrera_variance_factor
 
 log = logging.getLogger("pgnss_graph.spp")
-
-
-class Method(str, Enum):
-    """Snapshot solution methods."""
-
-    LS = "ls"
-    WLS = "wls"
-    DGNSS = "dgnss"
 
 
 class Weighting(str, Enum):
@@ -99,6 +92,8 @@ class SppConfig(BaseModel):
     @classmethod
     def for_method(cls, method: Method | str, **overrides) -> "SppConfig":
         m = Method(method)
+        if m not in SNAPSHOT_METHODS:
+            raise ValueError(f"{m.value} is not a snapshot method ({', '.join(x.value for x in SNAPSHOT_METHODS)})")
         base = {Method.LS: dict(weighting=Weighting.UNIFORM, fde=False),
                 Method.WLS: {}, Method.DGNSS: dict(iono=False)}[m]
         base.update({k: v for k, v in overrides.items() if v is not None})

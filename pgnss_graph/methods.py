@@ -1,0 +1,25 @@
+"""The estimation methods a run can name, one enum for every layer (DESIGN section 12).
+
+The snapshot solvers (``gnss.spp``) take the first three; a run configuration lists any of them.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+
+class Method(str, Enum):
+    LS = "ls"
+    WLS = "wls"
+    WLS_NC = "wls_nc"
+    DGNSS = "dgnss"
+    FGO_BATCH = "fgo_batch"
+    FGO_FIXED_LAG = "fgo_fixed_lag"
+    FUSION_BATCH = "fusion_batch"
+    FUSION_FIXED_LAG = "fusion_fixed_lag"
+    UKF = "ukf"
+
+
+SNAPSHOT_METHODS = (Method.LS, Method.WLS, Method.DGNSS)
+
+__all__ = ["Method", "SNAPSHOT_METHODS"]
