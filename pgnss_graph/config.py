@@ -23,6 +23,7 @@ from .factors.robust import Kernel
 from .lidar.features import FeatureSettings
 from .lidar.odometry import OdometrySettings
 from .methods import Method
+from .navigation.odometry_gate import OdometryGateSettings
 from .perception.cn0_model import Cn0Prior
 from .sim.scenario import CONFIG_DIR, builtin_or_path, load_yaml_model
 
@@ -141,6 +142,8 @@ class FusionSettings(_Model):
     navigator's decisions and matches). Chosen on the calibration canyon: 0 / 1 / 2 rounds give
     0.778 / 0.775 / 0.757 m in 1 / 30 / 61 s, a gain not worth a minute of the main job.
     ``covariance``: the calibrated city-model match covariance (``pgnss calibrate`` fits it).
+    ``odometry_gate``: the consistency test of each odometry interval against the GNSS
+    (``navigation.odometry_gate``), in the factor graph and the UKF alike.
     """
 
     enabled: Optional[bool] = None
@@ -159,6 +162,7 @@ class FusionSettings(_Model):
     imu_noise: ImuNoise = ImuNoise()
     prior_robust: RobustSettings = RobustSettings(kernel=Kernel.HUBER, k=1.345)
     odometry: OdometrySettings = OdometrySettings()
+    odometry_gate: OdometryGateSettings = OdometryGateSettings()
     matching: MatchSettings = MatchSettings()
     features: FeatureSettings = FeatureSettings()
     covariance: MatchCovarianceModel = MatchCovarianceModel()

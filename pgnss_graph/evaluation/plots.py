@@ -231,3 +231,40 @@ def nees_over_time(t_s: np.ndarray, nees: np.ndarray, path: str | Path, dof: int
     ax.legend(fontsize=8, ncol=3)
     ax.set_title(title or "City-model match NEES")
     return _save(plt, fig, path)
+
+
+def odometry_over_time(errors: dict[str, MatchedErrors], t_s: np.ndarray, degeneracy: np.ndarray,
+                       nis: np.ndarray, status: list[str], threshold_nis: float, degenerate_below: float,
+                       path: str | Path, title: str = "") -> Path:
+    """Why the fusion trusted or ignored the LiDAR: horizontal errors (top), each odometry
+    interval's registration degeneracy (middle, log) and its gate NIS against the chi-square
+    bound with the rejected intervals marked (bottom), on one time axis. ``t_s`` (n,), GPS s."""
+    plt = pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]})
+    t = np.asarray(t_s, float)
+    t0 = min([t[0]] + [m.t_gps_s[0] for m in errors.values() if m.t_gps_s.size]) if t.size else 0.0
+    for name, m in errors.items():
+        axes[0].plot(m.t_gps_s - t0, m.horizontal_m, lw=1.0, label=name)
+    axes[0].set_ylabel("horizontal error (m)")
+    axes[0].legend(fontsize=8, ncol=3)
+    st = np.asarray(status)
+    rej = st == "rejected"
+    for a in axes:
+        for tr in t[rej]:
+            a.axvline(tr - t0, color="#d62728", lw=0.6, alpha=0.5)
+    axes[1].semilogy(t - t0, np.maximum(np.asarray(degeneracy, float), 1e-4), ".", ms=3, color="#9467bd")
+    axes[1].axhline(degenerate_below, color="k", ls="--", lw=0.8, label=f"degenerate below {degenerate_below:g}")
+    axes[1].set_ylabel("registration\neigenvalue ratio")
+    axes[1].legend(fontsize=8)
+    v = np.asarray(nis, float)
+    ok = np.isfinite(v)
+    axes[2].semilogy(t[ok & ~rej] - t0, np.maximum(v[ok & ~rej], 1e-3), ".", ms=3, color="#2ca02c", label="used")
+    axes[2].semilogy(t[ok & rej] - t0, v[ok & rej], "x", ms=6, color="#d62728", label=f"rejected ({int(rej.sum())})")
+    axes[2].axhline(threshold_nis, color="k", ls="--", lw=0.8, label=f"chi2(3) bound {threshold_nis:.1f}")
+    axes[2].set_ylabel("odometry NIS")
+    axes[2].set_xlabel("time since start (s)")
+    axes[2].legend(fontsize=8, ncol=3)
+    for a in axes:
+        a.grid(alpha=0.3, which="both")
+    axes[0].set_title(title or "LiDAR odometry: degeneracy and consistency")
+    return _save(plt, fig, path)

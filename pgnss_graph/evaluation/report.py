@@ -36,6 +36,20 @@ def _fusion_section(fu: dict) -> list[str]:
                 f"{od['n_chains']} chain(s)), relative translation error median "
                 f"{100 * od['rel_trans_err_median_m']:.1f} cm, 95th {100 * od['rel_trans_err_p95_m']:.1f} cm.")
     lines.append(txt)
+    gate = od.get("gate") or {}
+    if gate:
+        dg = od.get("degeneracy") or {}
+        lines += ["", "Odometry gate (each interval tested against the GNSS-driven estimate, chi-square "
+                  f"bound {next(iter(gate.values()))['threshold_nis']:.1f}; see `plots/odometry_gate.png`); "
+                  f"registration eigenvalue ratio median {dg.get('median')}, minimum {dg.get('min')}, "
+                  f"{dg.get('degenerate_intervals', 0)} degenerate interval(s):", "",
+                  "| navigator | intervals | used | rejected | untested | degenerate |", "|---|---|---|---|---|---|"]
+        for name, g in gate.items():
+            lines.append(f"| {name} | {g['intervals']} | {g['used']} | {g['rejected']} | {g['untested']} | "
+                         f"{g['degenerate']} |")
+        rej = next(iter(gate.values())).get("rejections") or []
+        for r in rej[:5]:
+            lines.append(f"- epoch {r['k']}: {r['reason']}")
     ma = {k: v for k, v in fu.get("matching", {}).items() if isinstance(v, dict)}
     if ma:
         lines += ["", "Scan-to-model matches (the imperfect map), errors of the accepted priors against the "

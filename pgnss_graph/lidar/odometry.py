@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..datasets.ros_messages import unix_ns_to_gps
 from ..datasets.rosbag_source import PointCloudFrame
+from .degeneracy import RegistrationConstraint, scan_constraint
 
 log = logging.getLogger("pgnss_graph.lidar")
 
@@ -35,10 +36,17 @@ log = logging.getLogger("pgnss_graph.lidar")
 class OdometrySettings(BaseModel):
     """KISS-ICP options and the covariance model of the relative poses.
 
-    The covariance of a relative pose over an interval with translation d (m) is diagonal in the
-    Pose3 tangent [rot, trans]: sigma_rot = rot_floor + rot_per_m * d, sigma_trans = trans_floor
-    + trans_per_m * d. Defaults from KISS-ICP on the built-in canyon against truth: over 1 s
-    (about 7 m) the relative translation error is 4-8 cm and the rotation error 0.3-0.8 deg.
+    The covariance of a relative pose over an interval with translation d (m) is, in the Pose3
+    tangent [rot, trans] of the body frame, a distance part plus a registration part:
+
+    - diagonal sigma_rot = rot_floor + rot_per_m * d, sigma_trans = trans_floor + trans_per_m * d
+      (from KISS-ICP on the built-in canyon against truth: over 1 s, about 7 m, the relative
+      translation error is 4-8 cm and the rotation error 0.3-0.8 deg);
+    - the sum over the interval's frames of each registration's covariance from the scan's
+      point-to-plane information (``lidar.degeneracy``), ``information_sigma_m`` squared over the
+      per-point information, carried to the interval's end and into the body frame. It is small
+      where the scene constrains every direction and dominates along a direction it does not (a
+      corridor's axis, an open square's plane): there the GNSS decides. 0 turns it off.
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -64,6 +72,15 @@ class OdometrySettings(BaseModel):
     trans_per_m: float = 0.01
     rot_floor_rad: float = 5e-3
     rot_per_m: float = 1e-3
+    information_sigma_m: float = Field(0.005, ge=0, description="scale of the registration covariance (0: off)")
+    max_frame_sigma_m: float = Field(2.0, gt=0, description="translation sigma along a free direction")
+    max_frame_sigma_rad: float = Field(0.05, gt=0, description="... and rotation sigma about an unconstrained axis")
+    normal_neighbours: int = Field(10, ge=5)
+    # directions with less information than this share of the strongest are free (the frame's
+    # sigma there is max_frame_sigma_*); an interval whose worst frame has a translation
+    # eigenvalue ratio below it is reported degenerate (a constructed corridor: 0.002, a street
+    # with cross walls: 0.39)
+    degenerate_below: float = Field(0.05, gt=0, lt=1)
 
 
 class FramePoses:
@@ -73,14 +90,22 @@ class FramePoses:
     ----------
     t_s : (n,) GPS seconds each pose refers to (mid-sweep when deskewed)
     T_odom_lidar : (n, 4, 4) LiDAR pose in the odometry frame (the first frame's LiDAR frame)
+    information_6x6 : (n, 6, 6) each registration's point-to-plane information per point
+        (``lidar.degeneracy``; NaN where not computed);  degeneracy : (n,) its eigenvalue ratio
     skipped : reasons for frames not registered;  seconds_per_frame : mean registration time
     """
 
     def __init__(self, t_s: np.ndarray | None = None, T_odom_lidar: np.ndarray | None = None,
-                 skipped: list[str] | None = None, seconds_per_frame: float = float("nan")) -> None:
+                 skipped: list[str] | None = None, seconds_per_frame: float = float("nan"),
+                 information_6x6: np.ndarray | None = None) -> None:
         t = np.zeros(0) if t_s is None else np.asarray(t_s, float)
         T = np.zeros((0, 4, 4)) if T_odom_lidar is None else np.asarray(T_odom_lidar, float).reshape(-1, 4, 4)
         self._t, self._T, self._n = t.copy(), T.copy(), int(t.size)
+        H = np.full((t.size, 6, 6), np.nan) if information_6x6 is None else np.asarray(information_6x6, float)
+        if H.shape != (t.size, 6, 6):
+            raise ValueError(f"information_6x6 has shape {H.shape}, expected ({t.size}, 6, 6)")
+        self._H = H.copy()
+        self._deg = np.array([_degeneracy(h) for h in H]) if t.size else np.zeros(0)
         self.skipped = list(skipped or [])
         self.seconds_per_frame = seconds_per_frame
 
@@ -95,14 +120,57 @@ class FramePoses:
     def T_odom_lidar(self) -> np.ndarray:
         return self._T[: self._n]
 
-    def append(self, t_s: float, T: np.ndarray) -> None:
+    @property
+    def information_6x6(self) -> np.ndarray:
+        return self._H[: self._n]
+
+    @property
+    def degeneracy(self) -> np.ndarray:
+        return self._deg[: self._n]
+
+    def append(self, t_s: float, T: np.ndarray, information_6x6: np.ndarray | None = None) -> None:
         if self._n == self._t.size:  # amortised growth: a live run appends 10 poses a second
             cap = max(64, 2 * self._n)
-            t, TT = np.zeros(cap), np.zeros((cap, 4, 4))
+            t, TT, H, D = np.zeros(cap), np.zeros((cap, 4, 4)), np.full((cap, 6, 6), np.nan), np.ones(cap)
             t[: self._n], TT[: self._n] = self._t[: self._n], self._T[: self._n]
-            self._t, self._T = t, TT
+            H[: self._n], D[: self._n] = self._H[: self._n], self._deg[: self._n]
+            self._t, self._T, self._H, self._deg = t, TT, H, D
         self._t[self._n], self._T[self._n] = t_s, T
+        h = np.full((6, 6), np.nan) if information_6x6 is None else np.asarray(information_6x6, float)
+        self._H[self._n], self._deg[self._n] = h, _degeneracy(h)
         self._n += 1
+
+    def registration_covariance(self, t0_s: float, t1_s: float, T_body_lidar: gtsam.Pose3,
+                                settings: "OdometrySettings", n: int | None = None) -> tuple[np.ndarray, float, int]:
+        """(6, 6) covariance in the body tangent at ``t1_s`` of the motion from ``t0_s`` to
+        ``t1_s`` that the registrations of the frames in (t0, t1] leave open, their worst
+        degeneracy and how many frames had information. A frame's error moves every later pose,
+        so its covariance is carried to ``t1_s`` by the adjoint of the motion after it."""
+        n = self._n if n is None else n
+        t = self._t[:n]
+        out = np.zeros((6, 6))
+        if settings.information_sigma_m <= 0 or n == 0:
+            return out, 1.0, 0
+        i0 = int(np.searchsorted(t, t0_s + 1e-9, side="left"))
+        i1 = int(np.searchsorted(t, t1_s + 1e-9, side="right"))
+        idx = list(range(i0, i1)) or [min(i0, n - 1)]
+        T1 = self.pose_at(t1_s, 0.1, n)
+        if T1 is None:
+            T1 = self._T[n - 1]
+        Ad_bl = T_body_lidar.AdjointMap()
+        worst, used = 1.0, 0
+        for i in idx:
+            if not np.isfinite(self._H[i]).all():
+                continue
+            rc = RegistrationConstraint(self._H[i], 1)
+            cov = rc.covariance_6x6(settings.information_sigma_m, settings.max_frame_sigma_m,
+                                    settings.max_frame_sigma_rad, settings.degenerate_below)
+            D_inv = gtsam.Pose3(np.linalg.inv(self._T[i]) @ T1).inverse()
+            A = Ad_bl @ D_inv.AdjointMap()
+            out += A @ cov @ A.T
+            worst = min(worst, float(self._deg[i]))
+            used += 1
+        return 0.5 * (out + out.T), worst, used
 
     def pose_at(self, t_s: float, max_extrapolation_s: float = 0.0, n: int | None = None) -> np.ndarray | None:
         """(4, 4) T_odom_lidar interpolated on SE(3) at ``t_s`` from the first ``n`` poses (all by
@@ -140,14 +208,21 @@ class FramePoses:
         return float(np.max(np.diff(t[i0:i1 + 1]))) if i1 > i0 else 0.0
 
 
+def _degeneracy(H: np.ndarray) -> float:
+    return RegistrationConstraint(H, 1).degeneracy if np.isfinite(H).all() else 1.0
+
+
 @dataclass
 class RelativePose:
-    """Relative body pose from GNSS epoch ``k_prev`` to ``k`` with its tangent-space covariance."""
+    """Relative body pose from GNSS epoch ``k_prev`` to ``k`` with its tangent-space covariance
+    ([rot (rad), trans (m)], body frame at ``k``); ``degeneracy``: the worst translation
+    eigenvalue ratio of the interval's registrations (1 when not computed)."""
 
     k_prev: int
     k: int
     T_prev_curr: gtsam.Pose3
     covariance_6x6: np.ndarray
+    degeneracy: float = 1.0
 
 
 def relative_pose(fp: FramePoses, T_body_lidar: gtsam.Pose3, k_prev: int, t_prev_s: float, k: int, t_s: float,
@@ -168,7 +243,8 @@ def relative_pose(fp: FramePoses, T_body_lidar: gtsam.Pose3, k_prev: int, t_prev
     d = float(np.linalg.norm(rel.translation()))
     sr = settings.rot_floor_rad + settings.rot_per_m * d
     st = settings.trans_floor_m + settings.trans_per_m * d
-    return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2)
+    reg, worst, _ = fp.registration_covariance(t_prev_s, t_s, T_body_lidar, settings, n)
+    return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2 + reg, worst)
 
 
 def relative_poses(fp: FramePoses, epoch_t_s: np.ndarray, R_body_lidar: np.ndarray,
@@ -233,9 +309,15 @@ class KissIcpOdometry:
             self._skip(f"frame {index} (t={t_ref:.3f}): time stamp not after the previous frame")
             return None
         t0 = time.perf_counter()
-        deskewed, _ = self._icp.register_frame(kept, tt)
+        deskewed, source = self._icp.register_frame(kept, tt)
+        info = None
+        if s.information_sigma_m > 0:
+            from kiss_icp.voxelization import voxel_down_sample
+
+            fine = voxel_down_sample(np.asarray(deskewed, float), 0.5 * self._icp.config.mapping.voxel_size)
+            info = scan_constraint(fine, source, s.normal_neighbours).information_6x6
         self._seconds.append(time.perf_counter() - t0)
-        self.poses.append(t_ref, self._icp.last_pose.copy())
+        self.poses.append(t_ref, self._icp.last_pose.copy(), info)
         self.poses.seconds_per_frame = float(np.mean(self._seconds))
         names = fr.fields.dtype.names or ()
         ring = np.asarray(fr.fields["ring"])[ok] if "ring" in names and len(deskewed) == len(kept) else None

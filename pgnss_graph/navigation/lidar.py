@@ -201,6 +201,7 @@ class LidarRecording:
     frame_index : (n,) source index of each registered frame;  stamp_s : (n,) their stamps
     epochs : source frame index -> the products an epoch took from that frame
     skipped : reasons for frames not registered;  seconds_per_frame : mean KISS-ICP time
+    information_6x6 : (n, 6, 6) each registration's point-to-plane information (None: not computed)
     """
 
     t_ref_s: np.ndarray
@@ -211,6 +212,7 @@ class LidarRecording:
     skipped: list[str] = field(default_factory=list)
     seconds_per_frame: float = float("nan")
     product_seconds: float = float("nan")
+    information_6x6: np.ndarray | None = None  # (n, 6, 6) per registered frame (lidar.degeneracy)
 
     @classmethod
     def record(cls, events, epoch_times_s: np.ndarray, live: LiveLidar, progress=None,
@@ -238,7 +240,7 @@ class LidarRecording:
         return cls(live.poses.t_s.copy(), live.poses.T_odom_lidar.copy(),
                    np.array(live.frame_index, int), np.array(live.frame_stamp_s, float),
                    dict(live.all_products), list(live.skipped),
-                   live.seconds_per_frame, t_prod / max(t_ep.size, 1))
+                   live.seconds_per_frame, t_prod / max(t_ep.size, 1), live.poses.information_6x6.copy())
 
 
 class RecordedLidar(_LidarBase):
@@ -253,7 +255,7 @@ class RecordedLidar(_LidarBase):
                  max_frame_age_s: float = 0.2) -> None:
         super().__init__(T_body_lidar, settings)
         self.rec = rec
-        self.poses = FramePoses(rec.t_ref_s, rec.T_odom_lidar)
+        self.poses = FramePoses(rec.t_ref_s, rec.T_odom_lidar, information_6x6=rec.information_6x6)
         self._seen = 0  # registered frames whose events have arrived
         self._last: tuple[int, float] | None = None  # (index, stamp) of the newest registered frame seen
         self.max_frame_age_s = max_frame_age_s

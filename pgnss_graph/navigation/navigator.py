@@ -41,6 +41,7 @@ from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
 from .lidar import LidarEpoch
 from .matching import CityModelMatcher, PriorMatch
 from .nlos import EpochDecisions, NlosDecider
+from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
 from .settings import NavigatorSettings
 
 
@@ -90,6 +91,7 @@ class EpochRecord:
     prior: PriorMatch | None
     lidar: LidarEpoch | None
     d_ep_fr: np.ndarray | None
+    odometry_verdict: OdometryVerdict | None = None  # the gate's decision (``odometry``: None if rejected)
 
 
 class Navigator:
@@ -129,6 +131,7 @@ class Navigator:
             self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features)
         r = settings.fusion.prior_robust
         self._prior_kernel = (r.kernel, r.k)
+        self.odometry_gate = OdometryGate(settings.fusion.odometry_gate, settings.fusion.odometry.degenerate_below)
         self.undifferenced = g.pseudorange_mode == PseudorangeMode.UNDIFFERENCED
         self.k = -1
         self._t_last: float | None = None
@@ -222,8 +225,15 @@ class Navigator:
             guess = gtsam.Pose3(guess.rotation(), gtsam.Point3(*body))
         used = dec.apply(ep)
         graph = gtsam.NonlinearFactorGraph()
+        v_odo = None
         if rel is not None:
-            graph.add(lidar_odometry_factor(K.X(est.last.k), K.X(j), rel.T_prev_curr, rel.covariance_6x6))
+            # the odometry joins only if the epoch's GNSS does not side with the motion model against it
+            cv = est.predict_pose(dt)
+            v_odo = self._test_odometry(k, rel, used, guess, cv, dt)
+            if v_odo.accepted:
+                graph.add(lidar_odometry_factor(K.X(est.last.k), K.X(j), rel.T_prev_curr, rel.covariance_6x6))
+            else:
+                rel, guess = None, cv  # bridged by the motion model; the batch does not see it either
         pm, d_ep_fr = None, None
         if self.matcher is not None and le is not None:
             d_ep_fr = self.lidar.epoch_to_frame(ep.t_s, le.t_ref_s)
@@ -254,7 +264,7 @@ class Navigator:
         if pm is not None and pm.ok:
             self._sigma_h = min(self._sigma_h, float(np.sqrt(0.5 * np.trace(pm.cov_enu_m2[:2, :2]))) + 0.5)
         self.history.append(out)
-        self._record(EpochRecord(k, j, ep, used, dec, rel, pm, le, d_ep_fr))
+        self._record(EpochRecord(k, j, ep, used, dec, rel, pm, le, d_ep_fr, v_odo))
         res = [out]
         for left in est.left:
             kk = self._state_k.get(left.k)
@@ -263,6 +273,23 @@ class Navigator:
                 self.smoothed[kk] = ne
                 res.append(ne)
         return res
+
+    def _test_odometry(self, k: int, rel: RelativePose, used: GnssEpoch, odo_pose: gtsam.Pose3,
+                       cv_pose: gtsam.Pose3, dt: float) -> OdometryVerdict:
+        """The gate's verdict on ``rel``: the epoch's GNSS fix against the odometry's prediction
+        ``odo_pose`` and the motion model's ``cv_pose`` (each with its covariance, ENU)."""
+        gate = self.odometry_gate
+        n_meas = int(used.n)
+        if not gate.s.enabled or n_meas < gate.s.min_measurements:
+            return gate.test(k, rel.degeneracy, n_meas)
+        fix = gnss_fix(self.builder, used, odo_pose, self.estimator.last.clocks_s)
+        P = np.eye(3) * (self._sigma_h if self._sigma_h is not None else self.s.init_sigma_h_m) ** 2
+        R = self.estimator.last.pose.rotation().matrix()
+        odo = (np.asarray(odo_pose.translation()), P + R @ rel.covariance_6x6[3:, 3:] @ R.T)
+        q = self.s.graph.accel_psd_m2_s3 * dt ** 3 / 3.0
+        motion = (np.asarray(cv_pose.translation()), P + q * np.eye(3))
+        relative = R @ rel.covariance_6x6[3:, 3:] @ R.T + q * np.eye(3)
+        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative)
 
     def _predicted_sigma(self, rel, t_s: float) -> float:
         """Horizontal standard deviation (m) of the predicted antenna: the last estimate's,

@@ -4,13 +4,16 @@ Per GNSS epoch t: predict with the IMU samples that arrived since the previous e
 velocity without IMU); LiDAR odometry against the cloned previous pose; the front end at the
 predicted pose (NLOS decisions with the fusion's settings, scan-to-model match) exactly as the
 graph navigator runs it; IMU orientation; GNSS double differences (or clock-eliminated
-pseudorange differences without a base). Nothing looks ahead: the paper's static
+pseudorange differences without a base). The odometry is tested as the graph tests it
+(``navigation.odometry_gate``): against a copy of the prediction updated with the epoch's GNSS
+only; a rejected interval is undone and the epoch runs from the prediction. Nothing looks ahead: the paper's static
 initialisation averages the first ``static_init_s`` of GNSS, and those epochs are reported
 unavailable.
 """
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
@@ -25,6 +28,7 @@ from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
 from .matching import CityModelMatcher
 from .navigator import EpochRecord, NavEstimate
 from .nlos import NlosDecider
+from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
 from .settings import NavigatorSettings
 
 
@@ -68,9 +72,14 @@ class UkfNavigator:
         self._last_prior = -10**9
         self._last_search = -10**9
         self.counts = {"odometry": 0, "city_model": 0, "imu_orientation": 0, "dd": 0, "pr_diff": 0,
-                       "rejected": 0, "excluded": 0, "resets": 0}
+                       "rejected": 0, "excluded": 0, "resets": 0, "odometry_rejected": 0}
         self.nis: dict[str, list[float]] = {"odometry": [], "city_model": [], "imu_orientation": [], "gnss": []}
         self.init_info: dict = {}
+        self.odometry_gate = OdometryGate(front.fusion.odometry_gate, front.fusion.odometry.degenerate_below)
+        from ..estimators.gnss_graph import GnssGraphBuilder
+
+        # the factors the gate's GNSS fix is solved with (the graph navigator's own)
+        self._builder = GnssGraphBuilder(front.graph, platform.frame, platform.lever_arm_m, list(platform.systems))
         self.history: list[NavEstimate] = []
         self.records: list[EpochRecord] = []
         self.keep_records = True
@@ -159,53 +168,29 @@ class UkfNavigator:
             self._predict(self._t_last, ep0.t_s)
             if s.use_odometry and self.lidar is not None and self.ukf.has_clone:
                 rel = self.lidar.relative(self._last_k, self._t_last, k, ep0.t_s)
-                if rel is not None:
-                    self._note(self.ukf.update_odometry(rel.T_prev_curr, rel.covariance_6x6), "odometry")
             self._t_last = ep0.t_s
+        odo = rel if not just_started else None  # a start-up interval went into the initial state
+        before = copy.deepcopy(self.ukf) if odo is not None else None
+        odo_info = None
+        if odo is not None:
+            odo_info = self.ukf.update_odometry(odo.T_prev_curr, odo.covariance_6x6)
+            self._note(odo_info, "odometry")
+        dec, ep, pm, le, d_ep_fr, lost = self._front_end(ep0, k)
+        verdict = None
+        if before is not None:
+            verdict = self._test_odometry(k, before, ep, odo)
+            if not verdict.accepted:
+                # bridged by the IMU / motion model: the epoch again from the prediction, with
+                # the front end's decisions and match as they were made
+                self.ukf = before
+                if odo_info is not None and odo_info.accepted:
+                    self.counts["odometry"] -= 1
+                    self.nis["odometry"].pop()
+                self.counts["odometry_rejected"] += 1
+                rel = None
+        self._updates(ep, k, pm, lost, just_started)
         ukf = self.ukf
-        le = self.lidar.at_epoch(ep0.t_s) if self.lidar is not None else None
-        pm, d_ep_fr = None, None
-        if s.use_city_model and self.matcher is not None and le is not None:
-            d_ep_fr = self.lidar.epoch_to_frame(ep0.t_s, le.t_ref_s)
-            if d_ep_fr is not None:
-                lost = (k - self._last_prior > self.front.lost_after
-                        and k - self._last_search > self.front.lost_after)
-                Pp = ukf.block_cov("p")
-                sig = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
-                search = float(np.clip(2.5 * sig, self.front.search_m, self.front.max_search_m)) if lost else 0.0
-                pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, search)
-                if lost:
-                    self._last_search = k
-                if pm is not None and pm.ok:
-                    info = ukf.update_position_prior(pm.p_body_enu_m, pm.cov_enu_m2,
-                                                     gate_probability=None if lost else s.gate_probability)
-                    self._note(info, "city_model")
-                    if info.accepted:
-                        self._last_prior = k
-        if s.use_imu_orientation and not just_started:
-            Rm = self.imu.orientation_at(ep0.t_s)
-            if Rm is not None:
-                self._note(ukf.update_orientation(Rm, self.rot_cov, s.gate_probability), "imu_orientation")
-        # the front end's NLOS decisions at the filter's current (predicted, then corrected by
-        # odometry, match and attitude: all of time t) pose
-        pose = ukf.pose
-        R_att = pose.rotation().matrix()
-        if self.front.ahrs_attitude:
-            ahrs = self.imu.orientation_at(ep0.t_s)
-            R_att = ahrs if ahrs is not None else R_att
-        Pp = ukf.block_cov("p")
-        sigma_h = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
-        dec = self.decider.decide(ep0, R_att, np.asarray(pose.translation()), le, sigma_h)
-        ep = dec.apply(ep0)
-        if s.use_gnss:
-            use_sd = ep.sd_m is not None and int(np.isfinite(ep.sd_m).sum()) >= 2
-            systems = list(self.platform.systems)
-            info = (ukf.update_double_differences(ep, self.T_ecef_enu, lever, systems) if use_sd
-                    else ukf.update_pseudoranges(ep, self.T_ecef_enu, lever, systems))
-            if info is not None:
-                self.counts["excluded"] += info.n_excluded
-            self._note(info, "dd" if use_sd else "pr_diff")
-        self.records.append(EpochRecord(k, k, ep0, ep, dec, rel, pm, le, d_ep_fr))
+        self.records.append(EpochRecord(k, k, ep0, ep, dec, rel, pm, le, d_ep_fr, verdict))
         if not (np.isfinite(ukf.P).all() and np.isfinite(ukf.x.vec).all()):
             self.counts["resets"] += 1  # diverged: start again from the next epochs' GNSS
             self.ukf, self._buf, self._last_k = None, [], -1
@@ -222,6 +207,83 @@ class UkfNavigator:
         return NavEstimate(k, float(t), "fix" if ep.n else "predicted", False, frame.to_ecef(ant_enu),
                            np.asarray(pose.translation()), np.array([q.x(), q.y(), q.z(), q.w()]), ukf.v,
                            ant_cov, clocks, dec, int(ep.n), time.perf_counter() - t_start)
+
+    def _front_end(self, ep0, k: int):
+        """The city-model match and the NLOS decisions at the filter's current pose (predicted,
+        then moved by the odometry: all of time t)."""
+        s, ukf = self.s, self.ukf
+        le = self.lidar.at_epoch(ep0.t_s) if self.lidar is not None else None
+        pm, d_ep_fr, lost = None, None, False
+        if s.use_city_model and self.matcher is not None and le is not None:
+            d_ep_fr = self.lidar.epoch_to_frame(ep0.t_s, le.t_ref_s)
+            if d_ep_fr is not None:
+                lost = (k - self._last_prior > self.front.lost_after
+                        and k - self._last_search > self.front.lost_after)
+                Pp = ukf.block_cov("p")
+                sig = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
+                search = float(np.clip(2.5 * sig, self.front.search_m, self.front.max_search_m)) if lost else 0.0
+                pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, search)
+                if lost:
+                    self._last_search = k
+        pose = ukf.pose
+        R_att = pose.rotation().matrix()
+        if self.front.ahrs_attitude:
+            ahrs = self.imu.orientation_at(ep0.t_s)
+            R_att = ahrs if ahrs is not None else R_att
+        Pp = ukf.block_cov("p")
+        sigma_h = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
+        dec = self.decider.decide(ep0, R_att, np.asarray(pose.translation()), le, sigma_h)
+        return dec, dec.apply(ep0), pm, le, d_ep_fr, lost
+
+    def _gnss_update(self, ukf: Ukf, ep):
+        use_sd = ep.sd_m is not None and int(np.isfinite(ep.sd_m).sum()) >= 2
+        systems = list(self.platform.systems)
+        info = (ukf.update_double_differences(ep, self.T_ecef_enu, self.lever, systems) if use_sd
+                else ukf.update_pseudoranges(ep, self.T_ecef_enu, self.lever, systems))
+        return info, ("dd" if use_sd else "pr_diff")
+
+    def _updates(self, ep, k: int, pm, lost: bool, just_started: bool) -> None:
+        """City-model prior, IMU orientation and GNSS updates of the epoch."""
+        s, ukf = self.s, self.ukf
+        if pm is not None and pm.ok:
+            info = ukf.update_position_prior(pm.p_body_enu_m, pm.cov_enu_m2,
+                                             gate_probability=None if lost else s.gate_probability)
+            self._note(info, "city_model")
+            if info.accepted:
+                self._last_prior = k
+        if s.use_imu_orientation and not just_started:
+            Rm = self.imu.orientation_at(ep.t_s)
+            if Rm is not None:
+                self._note(ukf.update_orientation(Rm, self.rot_cov, s.gate_probability), "imu_orientation")
+        if s.use_gnss:
+            info, key = self._gnss_update(ukf, ep)
+            if info is not None:
+                self.counts["excluded"] += info.n_excluded
+            self._note(info, key)
+
+    def _test_odometry(self, k: int, before: Ukf, ep, rel) -> OdometryVerdict:
+        """The gate's verdict on ``rel``, as the graph navigator's: the epoch's GNSS fix against
+        the odometry's prediction (the cloned previous pose composed with ``rel``) and the
+        motion model's (the IMU / constant-velocity prediction ``before`` the odometry)."""
+        gate = self.odometry_gate
+        n_meas = int(ep.n)
+        if not gate.s.enabled or n_meas < gate.s.min_measurements or not self.s.use_gnss:
+            return gate.test(k, rel.degeneracy, n_meas)
+        from ..estimators.ukf.filter import clone_pose_of
+
+        prev = clone_pose_of(before.x)
+        odo_pose = prev.compose(rel.T_prev_curr)
+        clocks = receiver_clocks(ep, self.platform.frame.to_ecef(np.asarray(odo_pose.transformFrom(self.lever))),
+                                 list(self.platform.systems))
+        fix = gnss_fix(self._builder, ep, odo_pose, {s: (c if np.isfinite(c) else 0.0) for s, c in clocks.items()})
+        R = prev.rotation().matrix()
+        P_prev = before.block_cov("clone_p")
+        odo = (np.asarray(odo_pose.translation()), P_prev + R @ rel.covariance_6x6[3:, 3:] @ R.T)
+        motion = (np.asarray(before.pose.translation()), before.block_cov("p"))
+        # predicted position less the cloned one: the motion model's own uncertainty over the interval
+        Ppc = before.block_cov("p", "clone_p")
+        relative = (before.block_cov("p") + P_prev - Ppc - Ppc.T) + R @ rel.covariance_6x6[3:, 3:] @ R.T
+        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative)
 
     def trajectory(self, name: str | None = None):
         from ..trajectory import Trajectory

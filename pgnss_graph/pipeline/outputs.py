@@ -39,6 +39,7 @@ class RunOutputs:
         self.data = st.data
         self.plots_dir = out / "plots"
         self.match_errors: dict = {}
+        self.matched: dict[str, MatchedErrors] = {}
         self._truth_nlos = None
 
     def write(self) -> tuple[dict[str, ErrorStats], dict]:
@@ -83,6 +84,7 @@ class RunOutputs:
                                  "offline_look_ahead": [n for n in methods_json if not methods_json[n]["online"]]}}
         if table2:
             metrics["nlos_epochs"] = table2
+        self.matched = matched
         fusion_block, fusion_plots = self._fusion()
         if fusion_block:
             metrics["fusion"] = fusion_block
@@ -185,6 +187,7 @@ class RunOutputs:
                                     "seconds_per_frame": _round(rec.seconds_per_frame),
                                     "relative_poses": len(rels), "epochs": n_ep},
                        "matching": {}}
+        block["odometry"].update(_odometry_gate_block(nav, st.navigators.get("ukf")))
         secs = [r.prior.seconds for r in nav.records if r.prior is not None]
         if secs:
             block["matching"]["seconds_per_match"] = round(float(np.mean(secs)), 4)
@@ -249,6 +252,19 @@ class RunOutputs:
                                        data.footprints_xy, body_enu, truth_enu, ref_name,
                                        f"{data.name}: city-model priors ({ref_name})",
                                        every=self.cfg.fusion.plots_every))
+        vs = [r.odometry_verdict for r in self.st.navigators["fusion"].records if r.odometry_verdict is not None]
+        if vs and self.matched:
+            from ..evaluation.plots import odometry_over_time
+
+            shown = {n: self.matched[n] for n in ("fgo_fixed_lag_filter", "fusion_fixed_lag_filter", "ukf")
+                     if n in self.matched}
+            gate = self.st.navigators["fusion"].odometry_gate
+            t_of = {r.k: r.epoch.t_s for r in self.st.navigators["fusion"].records}
+            out.append(odometry_over_time(
+                shown, np.array([t_of[v.k] for v in vs]), np.array([v.degeneracy for v in vs]),
+                np.array([v.nis for v in vs]), [v.status for v in vs], gate.threshold, gate.degenerate_below,
+                self.plots_dir / "odometry_gate.png",
+                f"{data.name}: LiDAR odometry, registration degeneracy and gate (fusion_fixed_lag)"))
         me = errs.get(ref_name)
         if me is not None and np.any(me.usable):
             u = me.usable
@@ -277,6 +293,20 @@ class RunOutputs:
             paths.append(trajectories_over_map(tracks, pdir / "trajectories.png", data.footprints_xy,
                                                truth_enu, f"{data.name}: trajectories"))
         return paths
+
+
+def _odometry_gate_block(nav, ukf) -> dict:
+    """The odometry gate's counts per navigator and the registrations' degeneracy."""
+    out: dict = {"gate": {"fusion_fixed_lag": nav.odometry_gate.summary()}}
+    if ukf is not None and getattr(ukf, "odometry_gate", None) is not None:
+        out["gate"]["ukf"] = ukf.odometry_gate.summary()
+    deg = np.array([v.degeneracy for v in nav.odometry_gate.verdicts], float)
+    if deg.size:
+        out["degeneracy"] = {"min": _round(deg.min()), "p05": _round(np.percentile(deg, 5)),
+                             "median": _round(np.median(deg)),
+                             "degenerate_intervals": int((deg < nav.odometry_gate.degenerate_below).sum()),
+                             "degenerate_below": nav.odometry_gate.degenerate_below}
+    return out
 
 
 def _reasons(priors: dict) -> dict[str, int]:
