@@ -260,7 +260,7 @@ def odometry_over_time(errors: dict[str, MatchedErrors], t_s: np.ndarray, degene
     ok = np.isfinite(v)
     axes[2].semilogy(t[ok & ~rej] - t0, np.maximum(v[ok & ~rej], 1e-3), ".", ms=3, color="#2ca02c", label="used")
     axes[2].semilogy(t[ok & rej] - t0, v[ok & rej], "x", ms=6, color="#d62728", label=f"rejected ({int(rej.sum())})")
-    axes[2].axhline(threshold_nis, color="k", ls="--", lw=0.8, label=f"chi2(3) bound {threshold_nis:.1f}")
+    axes[2].axhline(threshold_nis, color="k", ls="--", lw=0.8, label=f"chi2(2) bound {threshold_nis:.1f}")
     axes[2].set_ylabel("odometry NIS")
     axes[2].set_xlabel("time since start (s)")
     axes[2].legend(fontsize=8, ncol=3)

@@ -19,6 +19,10 @@ def _fmt(key: str, v) -> str:
     return f"{v:.2f}"
 
 
+def _f3(v) -> str:
+    return "-" if v is None else f"{v:.3f}"
+
+
 def _pct(v) -> str:
     return "-" if v is None else f"{100 * v:.0f} %"
 
@@ -118,8 +122,9 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
     if nl:
         lines += ["", "## Perceived-environment NLOS", ""]
         if nl.get("precision") is not None:
+            # recall is undefined (None) on a drive with no NLOS signal at all (open sky)
             lines.append(f"NLOS classification against the simulator's labels: precision "
-                         f"{nl['precision']:.3f}, recall {nl['recall']:.3f} ({nl['n_flagged']} flagged, "
+                         f"{_f3(nl['precision'])}, recall {_f3(nl.get('recall'))} ({nl['n_flagged']} flagged, "
                          f"{nl['n_true']} truly NLOS of {nl['n_evaluated']} signals).")
         lines.append(f"{nl['n_corrected']} measurements corrected, {nl['n_excluded']} excluded; "
                      f"{nl['frames_used']} LiDAR frames at {1e3 * nl['seconds_per_frame']:.0f} ms each "

@@ -52,7 +52,7 @@ class RegistrationConstraint:
         """(3,) ascending eigenvalues of the translation information once the rotation is
         estimated with it (Schur complement): near 1/3 each for a well-spread scene, near 0
         along an unconstrained direction."""
-        return np.linalg.eigvalsh(_schur_translation(self.information_6x6))
+        return np.linalg.eigvalsh(translation_information(self.information_6x6))
 
     @property
     def degeneracy(self) -> float:
@@ -74,13 +74,14 @@ class RegistrationConstraint:
         reg = np.r_[np.full(3, (sigma_m / max_sigma_rad) ** 2), np.full(3, (sigma_m / max_sigma_m) ** 2)]
         cov = sigma_m ** 2 * np.linalg.inv(self.information_6x6 + np.diag(reg))
         if degenerate_below > 0:
-            w, V = np.linalg.eigh(_schur_translation(self.information_6x6))
+            w, V = np.linalg.eigh(translation_information(self.information_6x6))
             weak = V[:, w < degenerate_below * max(w.max(), 1e-12)]
             cov[3:, 3:] += max_sigma_m ** 2 * weak @ weak.T
         return 0.5 * (cov + cov.T)
 
 
-def _schur_translation(H: np.ndarray) -> np.ndarray:
+def translation_information(H: np.ndarray) -> np.ndarray:
+    """(3, 3) translation block of a [rot, trans] information once the rotation is estimated with it."""
     Hrr, Hrt, Htt = H[:3, :3], H[:3, 3:], H[3:, 3:]
     try:
         return Htt - Hrt.T @ np.linalg.solve(Hrr + 1e-12 * np.eye(3), Hrt)
@@ -136,4 +137,5 @@ def scan_constraint(cloud: np.ndarray, points: np.ndarray, k: int = 10) -> Regis
                                   int(ok.sum()))
 
 
-__all__ = ["RegistrationConstraint", "plane_normals", "point_to_plane_information", "scan_constraint"]
+__all__ = ["RegistrationConstraint", "translation_information", "plane_normals", "point_to_plane_information",
+           "scan_constraint"]

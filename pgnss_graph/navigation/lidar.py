@@ -92,6 +92,17 @@ class _LidarBase:
         return relative_pose(self.poses, self._T_bl, k_prev, t_prev_s, k, t_s, self.s,
                              self.max_extrapolation_s, self._n())
 
+    def information_at(self, t_ref_s: float) -> np.ndarray | None:
+        """(6, 6) registration information of the frame registered at ``t_ref_s`` (None if unknown)."""
+        n = self._n()
+        if n == 0:
+            return None
+        i = int(np.argmin(np.abs(self.poses.t_s[:n] - t_ref_s)))
+        if abs(self.poses.t_s[i] - t_ref_s) > 1e-6:
+            return None
+        H = self.poses.information_6x6[i]
+        return H if np.isfinite(H).all() else None
+
     def epoch_to_frame(self, t_epoch_s: float, t_frame_s: float) -> np.ndarray | None:
         """(4, 4) LiDAR motion from the epoch time to the frame's reference time (odometry);
         identity when only the first frame is known and it is within one sweep of the epoch

@@ -9,6 +9,8 @@ horizontal offsets around the prediction and the best gated match is kept (Shett
 
 from __future__ import annotations
 
+import dataclasses
+
 import time
 from dataclasses import dataclass
 
@@ -112,4 +114,29 @@ class CityModelMatcher:
                           m.n_features, time.perf_counter() - t_start)
 
 
-__all__ = ["PriorMatch", "CityModelMatcher"]
+def free_degenerate_directions(pm: PriorMatch, information_6x6: np.ndarray | None, R_enu_lidar: np.ndarray,
+                               degenerate_below: float, free_sigma_m: float = 30.0) -> PriorMatch:
+    """The match with its covariance opened along the directions its scan does not constrain.
+
+    A scan-to-model match can fix only what the scan's planes face (``lidar.degeneracy``): in a
+    corridor the match slides along the street, and its feature covariance does not say so (on
+    the degenerate corridor scenario the accepted matches were 32 m off with a 1.1 m sigma).
+    ``information_6x6`` is the frame's registration information (LiDAR frame); its translation
+    directions below ``degenerate_below`` of the strongest get ``free_sigma_m`` (ENU) added.
+    """
+    if pm is None or not pm.ok or information_6x6 is None or not np.isfinite(information_6x6).all():
+        return pm
+    from ..lidar.degeneracy import translation_information
+
+    w, V = np.linalg.eigh(translation_information(np.asarray(information_6x6, float)))
+    weak = V[:, w < degenerate_below * max(float(w.max()), 1e-12)]
+    if weak.shape[1] == 0:
+        return pm
+    U = np.asarray(R_enu_lidar, float) @ weak
+    cov = pm.cov_enu_m2 + free_sigma_m ** 2 * U @ U.T
+    return dataclasses.replace(pm, cov_enu_m2=0.5 * (cov + cov.T),
+                               reason=(pm.reason + "; " if pm.reason else "") + f"{weak.shape[1]} direction(s) free "
+                               "(degenerate scan)")
+
+
+__all__ = ["free_degenerate_directions", "PriorMatch", "CityModelMatcher"]

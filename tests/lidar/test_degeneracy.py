@@ -137,3 +137,19 @@ def test_real_kitti_scans_are_well_constrained():
     for H in odo.poses.information_6x6:
         _, sig, _ = sigmas(RegistrationConstraint(H, 1))
         assert sig[-1] < 0.05  # cm per frame, not a free direction
+
+
+def test_a_match_in_a_corridor_is_freed_along_the_corridor_only():
+    from pgnss_graph.navigation.matching import PriorMatch, free_degenerate_directions
+
+    rc = constraint_of(corridor())
+    pm = PriorMatch(3, True, "", np.zeros(3), np.eye(3), np.eye(3), np.zeros(3), 0.9, 0.1, 0.0, 500)
+    R = rotation([0, 0, 1], np.radians(30.0))  # the LiDAR's x axis 30 deg north of east
+    out = free_degenerate_directions(pm, rc.information_6x6, R, S.degenerate_below)
+    axis = R[:, 0]
+    across = R[:, 1]
+    assert axis @ out.cov_enu_m2 @ axis > 900.0  # free along the street
+    assert across @ out.cov_enu_m2 @ across == pytest.approx(1.0, abs=0.01)  # kept across it
+    assert out.cov_enu_m2[2, 2] < 0.01 * (axis @ out.cov_enu_m2 @ axis) and "free" in out.reason
+    well = free_degenerate_directions(pm, constraint_of(corridor(cross=True)).information_6x6, R, S.degenerate_below)
+    assert np.allclose(well.cov_enu_m2, np.eye(3))
