@@ -122,6 +122,15 @@ class NlosSettings(BaseModel):
     segmentation: SegmentationConfig = SegmentationConfig()
     surfaces: SurfaceConfig = SurfaceConfig()
     robust_share: float = 0.8
+    # where the prediction is uncertain (sigma_h above min_kept_above_sigma_m: a start-up
+    # without a match, a drift), dropping model-blocked signals never leaves fewer than
+    # min_kept while signals the model blocks arrive at the receiver's LOS power: from a wrong
+    # position the model blocks line-of-sight signals, and dropping them all kept the 16-beam
+    # canyon's fusion 20-170 m off while the GNSS-only navigator converged in 16 s. Where the
+    # position is known, strong signals the model blocks are NLOS more often than not: always
+    # restoring them took the built-in canyon's fusion_fixed_lag from 0.78 to 1.39 m.
+    min_kept: int = 6
+    min_kept_above_sigma_m: float = 3.0
     shadow_above_sigma_m: float = 4.0
     cn0_only_deficit_db: float | None = 8.0
 
@@ -260,11 +269,28 @@ class NlosDecider:
             action[weak], var[weak] = DOWNWEIGHTED, s.nlos.downweight_sigma_m ** 2
         if s.drop_model_blocked != "none" and use_city:
             drop = blocked if s.drop_model_blocked == "all" else blocked & (action != CORRECTED)
+            if sigma_h_m is not None and sigma_h_m > s.min_kept_above_sigma_m:
+                drop &= ~_restored(drop, action, deficit, ep.pr_m, s.min_kept)
             action[drop], var[drop], excess[drop] = MODEL_BLOCKED, np.inf, 0.0
         if self.learn:
             self.envelope.add(el, ep.cn0_dbhz)
         return EpochDecisions(ep.sat, ep.rec_index, az, el, action, excess, var, geometric, lidar_nlos,
                               blocked, flag, deficit, edges, shadow)
+
+
+def _restored(drop: np.ndarray, action: np.ndarray, deficit: np.ndarray, pr_m: np.ndarray, min_kept: int) -> np.ndarray:
+    """(n,) bool: model-blocked signals kept as line of sight so that ``min_kept`` remain: those
+    at or above the LOS C/N0 envelope (deficit <= 0), strongest first."""
+    out = np.zeros(drop.size, bool)
+    usable = np.isfinite(pr_m)
+    kept = int((usable & ~drop & (action != EXCLUDED)).sum())
+    need = min_kept - kept
+    if need <= 0:
+        return out
+    cand = np.flatnonzero(drop & usable & (np.nan_to_num(deficit, nan=np.inf) <= 0.0))
+    cand = cand[np.argsort(deficit[cand])][:need]
+    out[cand] = True
+    return out
 
 
 @dataclass
