@@ -458,8 +458,11 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
     p0 = ant - R0 @ lever
     R_ig = R_meas @ R0.T if R_meas is not None else np.eye(3)
     vel_sigma = s.init_vel_sigma_m_s if static else max(s.init_vel_sigma_m_s, 1.0)
+    spread = np.std(pts, axis=0) if len(pts) > 1 else np.zeros(3)
+    pos_sigma = np.maximum(s.init_pos_sigma_m, s.init_spread_factor * spread)
+    info["init_pos_sigma_m"] = [round(float(x), 2) for x in pos_sigma]
     P0 = np.diag(np.concatenate([
-        np.full(3, s.init_pos_sigma_m), np.full(3, vel_sigma), [rp_sigma, rp_sigma, yaw_sigma],
+        pos_sigma, np.full(3, vel_sigma), [rp_sigma, rp_sigma, yaw_sigma],
         np.full(3, s.init_gyro_bias_sigma_rad_s), np.full(3, s.init_accel_bias_sigma_m_s2),
         [s.init_imu_offset_roll_pitch_sigma_rad, s.init_imu_offset_roll_pitch_sigma_rad,
          s.init_imu_offset_yaw_sigma_rad]]) ** 2)

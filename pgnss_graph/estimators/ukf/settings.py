@@ -30,6 +30,10 @@ class UkfSettings(BaseModel):
     # initial standard deviations
     init_pos_sigma_m: float = Field(20.0, gt=0, description="averaged SPP at the start: urban "
                                     "snapshot fixes are tens of metres off (the paper starts in open sky)")
+    # ... at least this many times the averaged fixes' own scatter, per axis: a static start in
+    # a deep canyon repeats one NLOS-laden fix (the 16-beam canyon: 340 m too high, scatter 89 m
+    # with the first epoch) and a 20 m sigma kept the filter there for 40 s
+    init_spread_factor: float = Field(3.0, ge=0)
     init_vel_sigma_m_s: float = Field(0.3, gt=0)
     init_roll_pitch_sigma_rad: float = Field(0.03, gt=0)
     init_yaw_sigma_rad: float = Field(0.1, gt=0, description="yaw from the IMU orientation")
