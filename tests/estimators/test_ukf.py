@@ -518,3 +518,28 @@ def test_imu_gap_is_bridged_by_constant_velocity():
     err, cov = _errors(run, est)
     assert np.abs(err[3:]).max() < 1.0
     assert nees(err[8:], cov[8:]).mean() < 3 * 3.0
+
+
+def test_static_start_covers_the_scatter_of_the_averaged_fixes():
+    """A static start whose fixes scatter by tens of metres (a deep canyon) must not start with
+    the default 20 m: the initial sigma per axis is at least 3x the scatter of the fixes averaged."""
+    from pgnss_graph.estimators.ukf.filter import initial_filter
+
+    rng = np.random.default_rng(0)
+    s = UkfSettings()
+    ep = _epoch(np.zeros(3), 3, rng)
+    ep = dataclasses.replace(ep, rate_m_s=np.full(ep.n, np.nan))
+    t = np.linspace(0.0, 3.0, 301)  # a static IMU with its AHRS orientation (the heading source)
+    imu = ImuStream(t, np.tile(-GRAVITY_ENU_M_S2, (t.size, 1)), np.zeros((t.size, 3)), np.tile(np.eye(3), (t.size, 1, 1)))
+    tight = [(float(k), rng.normal(0, 1.0, 3)) for k in range(4)]
+    wide = [(0.0, np.array([0.0, 0.0, 150.0])), (1.0, np.array([4.0, 0.0, 340.0])),
+            (2.0, np.array([0.0, 3.0, 345.0])), (3.0, np.array([2.0, 1.0, 338.0]))]
+    sig = {}
+    for name, buf in (("tight", tight), ("wide", wide)):
+        out = initial_filter(s, buf, ep, 3, imu, None, FRAME, LEVER_ARM_M, np.zeros(3))
+        assert out is not None and out[1]["static"]
+        sig[name] = np.sqrt(np.diag(out[0].block_cov("p")))
+    assert np.allclose(sig["tight"], s.init_pos_sigma_m)  # the default where the fixes agree
+    spread = np.std(np.array([b[1] for b in wide]), axis=0)
+    assert np.allclose(sig["wide"], np.maximum(s.init_pos_sigma_m, 3.0 * spread))
+    assert sig["wide"][2] > 200.0

@@ -454,11 +454,12 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
         m = (imu.t_s >= t0 - 1e-6) & (imu.t_s <= t1 + 1e-6)
         if m.sum() >= 2:
             bw = imu.gyro_rad_s[m].mean(axis=0) - R0.T @ omega_ie
-    ant = pts.mean(axis=0) if (static and moved < s.heading_init_distance_m) else pts[-1]
+    averaged = static and moved < s.heading_init_distance_m
+    ant = pts.mean(axis=0) if averaged else pts[-1]
     p0 = ant - R0 @ lever
     R_ig = R_meas @ R0.T if R_meas is not None else np.eye(3)
     vel_sigma = s.init_vel_sigma_m_s if static else max(s.init_vel_sigma_m_s, 1.0)
-    spread = np.std(pts, axis=0) if len(pts) > 1 else np.zeros(3)
+    spread = np.std(pts, axis=0) if averaged and len(pts) > 1 else np.zeros(3)
     pos_sigma = np.maximum(s.init_pos_sigma_m, s.init_spread_factor * spread)
     info["init_pos_sigma_m"] = [round(float(x), 2) for x in pos_sigma]
     P0 = np.diag(np.concatenate([
