@@ -530,7 +530,8 @@ def test_static_start_covers_the_scatter_of_the_averaged_fixes():
     ep = _epoch(np.zeros(3), 3, rng)
     ep = dataclasses.replace(ep, rate_m_s=np.full(ep.n, np.nan))
     t = np.linspace(0.0, 3.0, 301)  # a static IMU with its AHRS orientation (the heading source)
-    imu = ImuStream(t, np.tile(-GRAVITY_ENU_M_S2, (t.size, 1)), np.zeros((t.size, 3)), np.tile(np.eye(3), (t.size, 1, 1)))
+    imu = ImuStream(t, np.tile(-GRAVITY_ENU_M_S2, (t.size, 1)), np.zeros((t.size, 3)),
+                    np.tile(np.eye(3), (t.size, 1, 1)))
     tight = [(float(k), rng.normal(0, 1.0, 3)) for k in range(4)]
     wide = [(0.0, np.array([0.0, 0.0, 150.0])), (1.0, np.array([4.0, 0.0, 340.0])),
             (2.0, np.array([0.0, 3.0, 345.0])), (3.0, np.array([2.0, 1.0, 338.0]))]
