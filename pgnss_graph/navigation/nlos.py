@@ -122,15 +122,16 @@ class NlosSettings(BaseModel):
     segmentation: SegmentationConfig = SegmentationConfig()
     surfaces: SurfaceConfig = SurfaceConfig()
     robust_share: float = 0.8
-    # where the prediction is uncertain (sigma_h above min_kept_above_sigma_m: a start-up
-    # without a match, a drift), dropping model-blocked signals never leaves fewer than
-    # min_kept while signals the model blocks arrive at the receiver's LOS power: from a wrong
-    # position the model blocks line-of-sight signals, and dropping them all kept the 16-beam
-    # canyon's fusion 20-170 m off while the GNSS-only navigator converged in 16 s. Where the
-    # position is known, strong signals the model blocks are NLOS more often than not: always
-    # restoring them took the built-in canyon's fusion_fixed_lag from 0.78 to 1.39 m.
+    # dropping model-blocked signals never leaves fewer than min_kept: the strongest of those
+    # the model blocks stay, with the correction or down-weighting decided for them (line of
+    # sight where their C/N0 says so). From a wrong position (a start-up without a match) the
+    # model blocks line-of-sight signals, and between tall walls it blocks nearly all: dropping
+    # them all kept the 16-beam canyon's fusion 20-170 m off (GNSS alone converged in 16 s) and
+    # left the plain corridor's fusion 3 of 15 signals (25 m off at its end). Measured on the
+    # built-in canyon: fusion_fixed_lag 0.78 -> 0.81 m (restoring them as line of sight instead:
+    # 1.39 m). min_kept_above_sigma_m > 0 applies the floor only to less certain predictions.
     min_kept: int = 6
-    min_kept_above_sigma_m: float = 3.0
+    min_kept_above_sigma_m: float = 0.0
     shadow_above_sigma_m: float = 4.0
     cn0_only_deficit_db: float | None = 8.0
 
@@ -278,17 +279,19 @@ class NlosDecider:
                               blocked, flag, deficit, edges, shadow)
 
 
-def _restored(drop: np.ndarray, action: np.ndarray, deficit: np.ndarray, pr_m: np.ndarray, min_kept: int) -> np.ndarray:
-    """(n,) bool: model-blocked signals kept as line of sight so that ``min_kept`` remain: those
-    at or above the LOS C/N0 envelope (deficit <= 0), strongest first."""
+def _restored(drop: np.ndarray, action: np.ndarray, deficit: np.ndarray, pr_m: np.ndarray, min_kept: int,
+              max_deficit_db: float = np.inf) -> np.ndarray:
+    """(n,) bool: model-blocked signals kept (with the correction or down-weighting decided for
+    them, line of sight where their C/N0 says so) so that ``min_kept`` remain, strongest first;
+    only those within ``max_deficit_db`` of the LOS C/N0 envelope."""
     out = np.zeros(drop.size, bool)
     usable = np.isfinite(pr_m)
     kept = int((usable & ~drop & (action != EXCLUDED)).sum())
     need = min_kept - kept
     if need <= 0:
         return out
-    cand = np.flatnonzero(drop & usable & (np.nan_to_num(deficit, nan=np.inf) <= 0.0))
-    cand = cand[np.argsort(deficit[cand])][:need]
+    cand = np.flatnonzero(drop & usable & (np.nan_to_num(deficit, nan=np.inf) <= max_deficit_db))
+    cand = cand[np.argsort(np.nan_to_num(deficit[cand], nan=np.inf), kind="stable")][:need]
     out[cand] = True
     return out
 
