@@ -129,9 +129,8 @@ class NlosSettings(BaseModel):
     # them all kept the 16-beam canyon's fusion 20-170 m off (GNSS alone converged in 16 s) and
     # left the plain corridor's fusion 3 of 15 signals (25 m off at its end). Measured on the
     # built-in canyon: fusion_fixed_lag 0.78 -> 0.81 m (restoring them as line of sight instead:
-    # 1.39 m). min_kept_above_sigma_m > 0 applies the floor only to less certain predictions.
+    # 1.39 m). 0 turns the floor off.
     min_kept: int = 6
-    min_kept_above_sigma_m: float = 0.0
     shadow_above_sigma_m: float = 4.0
     cn0_only_deficit_db: float | None = 8.0
 
@@ -270,8 +269,7 @@ class NlosDecider:
             action[weak], var[weak] = DOWNWEIGHTED, s.nlos.downweight_sigma_m ** 2
         if s.drop_model_blocked != "none" and use_city:
             drop = blocked if s.drop_model_blocked == "all" else blocked & (action != CORRECTED)
-            if sigma_h_m is not None and sigma_h_m > s.min_kept_above_sigma_m:
-                drop &= ~_restored(drop, action, deficit, ep.pr_m, s.min_kept)
+            drop &= ~_restored(drop, action, deficit, ep.pr_m, s.min_kept)
             action[drop], var[drop], excess[drop] = MODEL_BLOCKED, np.inf, 0.0
         if self.learn:
             self.envelope.add(el, ep.cn0_dbhz)
