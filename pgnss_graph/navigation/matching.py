@@ -139,4 +139,15 @@ def free_degenerate_directions(pm: PriorMatch, information_6x6: np.ndarray | Non
                                "(degenerate scan)")
 
 
-__all__ = ["free_degenerate_directions", "PriorMatch", "CityModelMatcher"]
+def freed_match(pm: PriorMatch | None, lidar, le: LidarEpoch, T_enu_body: gtsam.Pose3, T_body_lidar: np.ndarray,
+                degenerate_below: float) -> PriorMatch | None:
+    """:func:`free_degenerate_directions` with the information of the frame ``le`` came from
+    (``lidar.information_at``; a LiDAR source without registrations has none: unchanged)."""
+    if pm is None or not pm.ok:
+        return pm
+    info = getattr(lidar, "information_at", None)
+    R = T_enu_body.rotation().matrix() @ np.asarray(T_body_lidar, float)[:3, :3]
+    return free_degenerate_directions(pm, info(le.t_ref_s) if info else None, R, degenerate_below)
+
+
+__all__ = ["free_degenerate_directions", "freed_match", "PriorMatch", "CityModelMatcher"]

@@ -39,7 +39,7 @@ from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
 from .lidar import LidarEpoch
-from .matching import CityModelMatcher, PriorMatch, free_degenerate_directions
+from .matching import CityModelMatcher, PriorMatch, freed_match
 from .nlos import EpochDecisions, NlosDecider
 from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
 from .settings import NavigatorSettings
@@ -243,7 +243,8 @@ class Navigator:
                 sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
                 search = float(np.clip(2.5 * sig, self.s.search_m, self.s.max_search_m)) if lost else 0.0
                 pm = self.matcher.match(k, le, d_ep_fr, guess, search)
-                pm = self._free_degenerate(pm, le, guess)
+                pm = freed_match(pm, self.lidar, le, guess, self.platform.T_body_lidar,
+                                 self.s.fusion.odometry.degenerate_below)
                 if lost:
                     self._last_search = k
                 if pm is not None and pm.ok:
@@ -291,15 +292,6 @@ class Navigator:
         motion = (np.asarray(cv_pose.translation()), P + q * np.eye(3))
         relative = R @ rel.covariance_6x6[3:, 3:] @ R.T + q * np.eye(3)
         return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative)
-
-    def _free_degenerate(self, pm, le, pose: gtsam.Pose3):
-        """A match's covariance opened where its scan is degenerate (``matching.free_degenerate_directions``)."""
-        if pm is None or not pm.ok:
-            return pm
-        o = self.front.fusion.odometry if hasattr(self, "front") else self.s.fusion.odometry
-        R = pose.rotation().matrix() @ np.asarray(self.platform.T_body_lidar, float)[:3, :3]
-        info = getattr(self.lidar, "information_at", None)  # a LiDAR source without registrations has none
-        return free_degenerate_directions(pm, info(le.t_ref_s) if info else None, R, o.degenerate_below)
 
     def _predicted_sigma(self, rel, t_s: float) -> float:
         """Horizontal standard deviation (m) of the predicted antenna: the last estimate's,

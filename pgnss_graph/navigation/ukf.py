@@ -16,7 +16,6 @@ from __future__ import annotations
 import copy
 import time
 
-import gtsam
 import numpy as np
 
 from ..errors import PgnssError
@@ -26,7 +25,7 @@ from ..factors.geometry import ecef_T_enu
 from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
-from .matching import CityModelMatcher, free_degenerate_directions
+from .matching import CityModelMatcher, freed_match
 from .navigator import EpochRecord, NavEstimate
 from .nlos import NlosDecider
 from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
@@ -209,15 +208,6 @@ class UkfNavigator:
                            np.asarray(pose.translation()), np.array([q.x(), q.y(), q.z(), q.w()]), ukf.v,
                            ant_cov, clocks, dec, int(ep.n), time.perf_counter() - t_start)
 
-    def _free_degenerate(self, pm, le, pose: gtsam.Pose3):
-        """A match's covariance opened where its scan is degenerate (``matching.free_degenerate_directions``)."""
-        if pm is None or not pm.ok:
-            return pm
-        o = self.front.fusion.odometry if hasattr(self, "front") else self.s.fusion.odometry
-        R = pose.rotation().matrix() @ np.asarray(self.platform.T_body_lidar, float)[:3, :3]
-        info = getattr(self.lidar, "information_at", None)  # a LiDAR source without registrations has none
-        return free_degenerate_directions(pm, info(le.t_ref_s) if info else None, R, o.degenerate_below)
-
     def _front_end(self, ep0, k: int):
         """The city-model match and the NLOS decisions at the filter's current pose (predicted,
         then moved by the odometry: all of time t)."""
@@ -233,7 +223,8 @@ class UkfNavigator:
                 sig = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
                 search = float(np.clip(2.5 * sig, self.front.search_m, self.front.max_search_m)) if lost else 0.0
                 pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, search)
-                pm = self._free_degenerate(pm, le, ukf.pose)
+                pm = freed_match(pm, self.lidar, le, ukf.pose, self.platform.T_body_lidar,
+                                 self.front.fusion.odometry.degenerate_below)
                 if lost:
                     self._last_search = k
         pose = ukf.pose
