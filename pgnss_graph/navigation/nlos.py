@@ -268,7 +268,7 @@ class NlosDecider:
             weak = (deficit > s.cn0_only_deficit_db) & (action == LOS)
             action[weak], var[weak] = DOWNWEIGHTED, s.nlos.downweight_sigma_m ** 2
         if s.drop_model_blocked != "none" and use_city:
-            drop = blocked if s.drop_model_blocked == "all" else blocked & (action != CORRECTED)
+            drop = blocked.copy() if s.drop_model_blocked == "all" else blocked & (action != CORRECTED)
             drop &= ~_restored(drop, action, deficit, ep.pr_m, s.min_kept)
             action[drop], var[drop], excess[drop] = MODEL_BLOCKED, np.inf, 0.0
         if self.learn:
