@@ -43,7 +43,8 @@ def _fusion_section(fu: dict) -> list[str]:
     gate = od.get("gate") or {}
     if gate:
         dg = od.get("degeneracy") or {}
-        lines += ["", "Odometry gate (each interval tested against the GNSS-driven estimate, chi-square "
+        lines += ["", "Odometry gate (each interval tested against the epoch's GNSS fix and the motion model, "
+                  "chi-square "
                   f"bound {next(iter(gate.values()))['threshold_nis']:.1f}; see `plots/odometry_gate.png`); "
                   f"registration eigenvalue ratio median {dg.get('median')}, minimum {dg.get('min')}, "
                   f"{dg.get('degenerate_intervals', 0)} degenerate interval(s):", "",

@@ -141,7 +141,8 @@ class FramePoses:
         self._n += 1
 
     def registration_covariance(self, t0_s: float, t1_s: float, T_body_lidar: gtsam.Pose3,
-                                settings: "OdometrySettings", n: int | None = None) -> tuple[np.ndarray, float, int]:
+                                settings: "OdometrySettings", n: int | None = None,
+                                max_extrapolation_s: float = 0.0) -> tuple[np.ndarray, float, int]:
         """(6, 6) covariance in the body tangent at ``t1_s`` of the motion from ``t0_s`` to
         ``t1_s`` that the registrations of the frames in (t0, t1] leave open, their worst
         degeneracy and how many frames had information. A frame's error moves every later pose,
@@ -154,7 +155,7 @@ class FramePoses:
         i0 = int(np.searchsorted(t, t0_s + 1e-9, side="left"))
         i1 = int(np.searchsorted(t, t1_s + 1e-9, side="right"))
         idx = list(range(i0, i1)) or [min(i0, n - 1)]
-        T1 = self.pose_at(t1_s, 0.1, n)
+        T1 = self.pose_at(t1_s, max_extrapolation_s, n)
         if T1 is None:
             T1 = self._T[n - 1]
         Ad_bl = T_body_lidar.AdjointMap()
@@ -243,7 +244,7 @@ def relative_pose(fp: FramePoses, T_body_lidar: gtsam.Pose3, k_prev: int, t_prev
     d = float(np.linalg.norm(rel.translation()))
     sr = settings.rot_floor_rad + settings.rot_per_m * d
     st = settings.trans_floor_m + settings.trans_per_m * d
-    reg, worst, _ = fp.registration_covariance(t_prev_s, t_s, T_body_lidar, settings, n)
+    reg, worst, _ = fp.registration_covariance(t_prev_s, t_s, T_body_lidar, settings, n, max_extrapolation_s)
     return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2 + reg, worst)
 
 

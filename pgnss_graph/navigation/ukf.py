@@ -5,8 +5,9 @@ velocity without IMU); LiDAR odometry against the cloned previous pose; the fron
 predicted pose (NLOS decisions with the fusion's settings, scan-to-model match) exactly as the
 graph navigator runs it; IMU orientation; GNSS double differences (or clock-eliminated
 pseudorange differences without a base). The odometry is tested as the graph tests it
-(``navigation.odometry_gate``): against a copy of the prediction updated with the epoch's GNSS
-only; a rejected interval is undone and the epoch runs from the prediction. Nothing looks ahead: the paper's static
+(``navigation.odometry_gate``): the epoch's GNSS fix against the odometry's prediction (the
+cloned pose composed with the interval) and the IMU / motion-model prediction; a rejected
+interval is undone and the epoch runs from the prediction. Nothing looks ahead: the paper's static
 initialisation averages the first ``static_init_s`` of GNSS, and those epochs are reported
 unavailable.
 """
