@@ -40,7 +40,7 @@ def _main(version: bool = typer.Option(False, "--version", callback=_version_cal
 
 @app.command()
 def spp(
-    obs: Path = typer.Argument(..., help="Rover RINEX observation file (2.10-3.05)."),
+    obs: Path = typer.Argument(..., help="Rover RINEX observation file (2.00-3.05)."),
     nav: list[Path] = typer.Argument(..., help="RINEX navigation file(s); several are merged."),
     base: Optional[Path] = typer.Option(None, "--base", help="Base RINEX observation file (DGNSS)."),
     base_pos: Optional[str] = typer.Option(None, "--base-pos", help="Base ECEF position X,Y,Z (m); "

@@ -165,3 +165,28 @@ def test_rinex302_beidou_b1_is_renamed():
         p.write_text(text)
         obs = read_obs(p)
     assert obs.header.obs_types["C"] == ["C2I", "L2I", "D2I", "S2I"]
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("field", ["     2   ", "     2.00", "     2.01"])
+def test_rinex_2_without_a_minor_version_reads_like_2_10(tmp_path, field):
+    """IGS broadcast files carry the version "     2" (or 2.00): RTKLIB reads them, so do we."""
+    from pgnss_graph.gnss.rinex import read_nav
+
+    d = data_path("gsi-static-2005")
+    for name, read in (("07590920.05o", read_obs), ("07590920.05n", read_nav)):
+        text = (d / name).read_text()
+        assert text.startswith("     2.10")
+        p = tmp_path / name
+        p.write_text(field + text[9:])
+        a, b = read(d / name), read(p)
+        if read is read_obs:
+            assert b.header.version < 3.0 and b.n_epochs == a.n_epochs == 120
+            assert b.rec_sat.tolist() == a.rec_sat.tolist()
+            for code, v in a.values.items():
+                assert np.array_equal(b.values[code], v, equal_nan=True), code
+        else:
+            assert b.eph.sat.tolist() == a.eph.sat.tolist() and b.eph.sat.size > 0
+            for k, v in a.eph.cols.items():
+                assert np.array_equal(b.eph.cols[k], v, equal_nan=True), k
+            assert b.iono.keys() == a.iono.keys()

@@ -9,7 +9,9 @@ from ...errors import RinexError
 
 log = logging.getLogger("pgnss_graph.rinex")
 
-SUPPORTED_VERSIONS = (2.10, 2.11, 3.00, 3.01, 3.02, 3.03, 3.04, 3.05)
+#: 2.00-2.09 are read as RINEX 2 (IGS broadcast files carry "     2" or "2.00"; RTKLIB reads them)
+SUPPORTED_VERSIONS = (2.00, 2.01, 2.02, 2.03, 2.04, 2.05, 2.06, 2.07, 2.08, 2.09, 2.10, 2.11,
+                      3.00, 3.01, 3.02, 3.03, 3.04, 3.05)
 
 
 def load_lines(path: str | Path) -> tuple[Path, list[str], bool]:
@@ -43,7 +45,7 @@ def parse_version_line(path: Path, line: str) -> tuple[float, str, str]:
         raise RinexError(path, f"cannot read the RINEX version from {line[0:9]!r}", 1) from None
     version = round(version, 2)
     if not any(abs(version - v) < 1e-6 for v in SUPPORTED_VERSIONS):
-        raise RinexError(path, f"unsupported RINEX version {version:.2f} (supported: 2.10, 2.11, "
+        raise RinexError(path, f"unsupported RINEX version {version:.2f} (supported: 2.00-2.11, "
                                "3.00-3.05)", 1)
     file_type = line[20:21].upper()
     system = line[40:41].upper() or "G"
