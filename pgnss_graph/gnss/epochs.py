@@ -4,9 +4,10 @@ From code observables and a snapshot solution this builds one :class:`GnssEpoch`
 epoch:
 
 - Time alignment: receivers that tag epochs with their clock offset (``x.997 s``) are mapped to
-  the nominal grid (the tag rounded to the observation interval) and c (tag - nominal) is taken
-  off their pseudoranges, so the receiver clock is continuous across epochs. Satellite states
-  are unchanged: transmit time = tag - pr / c is the same before and after.
+  the nominal grid (the tag rounded to the observation interval, :class:`EpochGrid`) and
+  c (tag - nominal) is taken off their pseudoranges, so the receiver clock is continuous across
+  epochs. Satellite states are unchanged: transmit time = tag - pr / c is the same before and
+  after. Tags far off the grid (irregular 5 Hz spacing) keep their own time.
 - Corrections: Klobuchar and Saastamoinen delays at the snapshot position (or the last one
   known), so the factor sees an already corrected pseudorange (DESIGN 7).
 - Weights: the Herrera et al. variance model of the snapshot solver (``weighting``).
@@ -21,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputFileError
 from ..frames import ecef_to_geodetic
 from .atmosphere import (DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA, klobuchar_delay_m,
                          saastamoinen_delay_m)
@@ -95,43 +97,98 @@ def causal_intervals_s(tags_s: np.ndarray, header_interval_s: float | None = Non
                        n_steps: int = 10) -> np.ndarray:
     """(n,) the observation interval each epoch is put on a grid with, known at that epoch.
 
-    The header's INTERVAL when the file gives one; else the median of the tag steps seen so far
-    (the first ``n_steps`` of them, then fixed), rounded to 1 ms; the first epoch, before any
-    step, is rounded to 1 ms. A live stream knows no later epoch, so neither does this.
+    The header's INTERVAL when the file gives one and the tag steps seen so far agree with it
+    (their median at least 3/4 of it: a header saying ``1.000`` over 5 Hz data is wrong);
+    else the median of the tag steps seen so far (the first ``n_steps`` of them, then fixed),
+    rounded to 10 ms (1 ms below 50 ms); the first epoch, before any step, is rounded to 1 ms.
+    A live stream knows no later epoch, so neither does this.
     """
     tags = np.asarray(tags_s, float)
     n = tags.size
-    if header_interval_s is not None and np.isfinite(header_interval_s) and header_interval_s > 0:
-        return np.full(n, float(header_interval_s))
-    out = np.full(n, 1e-3)
+    header = (float(header_interval_s) if header_interval_s is not None and np.isfinite(header_interval_s)
+              and header_interval_s > 0 else None)
+    out = np.full(n, header if header is not None else 1e-3)
     steps = np.diff(tags)
     for i in range(1, n):
         s = steps[: min(i, n_steps)]
         s = s[s > 0]
         if s.size:
-            out[i] = max(round(float(np.median(s)), 3), 1e-3)
+            med = _round_interval(float(np.median(s)))
+            out[i] = header if header is not None and med >= 0.75 * header else med
     return out
+
+
+def _round_interval(step_s: float) -> float:
+    """A median tag step as an observation interval: to 10 ms from 50 ms up (receivers run at
+    1, 2, 5, 10, 20 Hz; clock-offset tags such as ``x.997``/``x.001`` must not make it 1.001 s),
+    to 1 ms below."""
+    return max(round(step_s, 2) if step_s >= 0.05 else round(step_s, 3), 1e-3)
+
+
+class EpochGrid:
+    """Causal map from receiver time tags to the nominal epoch times of the graph.
+
+    A tag within ``min(10 ms, 5 % of the interval)`` of the grid (a receiver that tags with its
+    clock offset, ``x.997``; float noise such as ``x.3999998``) is snapped to it; a tag further
+    off (irregular spacing, a clock that is not steered to the grid) keeps its own time, so two
+    epochs never share a time and the offset taken off the pseudoranges stays a clock offset,
+    never a fraction of the interval. Tags must increase: a repeated or earlier tag is an error.
+
+    ``nominal(tag)`` takes one epoch at a time (a live stream); ``map(tags)`` a whole file, with
+    identical results.
+    """
+
+    def __init__(self, header_interval_s: float | None = None, n_steps: int = 10) -> None:
+        self.header = header_interval_s
+        self.n_steps = n_steps
+        self._tags: list[float] = []
+        self._last_tag: float | None = None
+        self._last_nominal: float | None = None
+
+    def nominal(self, tag_s: float) -> float:
+        tag = float(tag_s)
+        if self._last_tag is not None and not tag > self._last_tag:
+            raise ValueError(f"epoch tag {tag:.7f} s does not come after the previous one "
+                             f"({self._last_tag:.7f} s): repeated or out-of-order epoch")
+        if len(self._tags) <= self.n_steps:
+            self._tags.append(tag)
+        interval = float(causal_intervals_s(np.array(self._tags), self.header, self.n_steps)[-1])
+        snapped = float(np.round(tag / interval) * interval)
+        nominal = snapped if abs(tag - snapped) <= min(0.01, 0.05 * interval) else tag
+        if self._last_nominal is not None and nominal <= self._last_nominal:
+            nominal = tag  # the snapped time would not advance: keep the tag's own
+        self._last_tag, self._last_nominal = tag, nominal
+        return nominal
+
+    def map(self, tags_s: np.ndarray) -> np.ndarray:
+        """(n,) nominal times of consecutive tags (s)."""
+        return np.array([self.nominal(t) for t in np.asarray(tags_s, float)], float)
 
 
 def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None,
                  elev_mask_deg: float = 15.0, cn0_mask_dbhz: float = 0.0, sigma0_m: float = 3.0,
                  doppler_sigma_m_s: float = 0.15, base_corr_m: np.ndarray | None = None,
                  base_var_m2: np.ndarray | None = None, interval_s: float | None = None,
-                 x0_ecef_m: np.ndarray | None = None, intervals_s: np.ndarray | None = None,
+                 x0_ecef_m: np.ndarray | None = None, nominal_s: np.ndarray | None = None,
                  first_index: int = 0, first_record: int = 0) -> list[GnssEpoch]:
     """One :class:`GnssEpoch` per receiver epoch (epochs without usable satellites are kept, empty).
 
-    Every epoch is built from its own records and what came before it (causal): the time grid
-    from ``interval_s`` (the header's INTERVAL) or :func:`causal_intervals_s`, the atmosphere at
+    Every epoch is built from its own records and what came before it (causal): the nominal
+    times from an :class:`EpochGrid` on ``interval_s`` (the header's INTERVAL), the atmosphere at
     the epoch's snapshot fix, the last earlier one, or ``x0_ecef_m`` before the first fix.
     ``base_corr_m``/``base_var_m2`` are per-rover-record base corrections (NaN: none) from
     :func:`pgnss_graph.gnss.dgnss.record_corrections`. A live stream builds one epoch at a time
-    (``navigation.sources.GnssEventBuilder``): it passes the epoch's grid in ``intervals_s``, its
+    (``navigation.sources.GnssEventBuilder``): it passes the epoch's nominal time in ``nominal_s``, its
     last fix as ``x0_ecef_m``, and the numbers of the epochs and records before it.
     """
     tags = gps_seconds(co.epoch_week, co.epoch_tow_s)
-    interval = np.asarray(intervals_s, float) if intervals_s is not None else causal_intervals_s(tags, interval_s)
-    nominal = np.round(tags / interval) * interval
+    if nominal_s is not None:
+        nominal = np.asarray(nominal_s, float)
+    else:
+        try:
+            nominal = EpochGrid(interval_s).map(tags)
+        except ValueError as exc:
+            raise InputFileError(co.source or "observations", str(exc)) from None
     offset_s = tags - nominal
     alpha, beta = DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA
     if nav is not None and nav.iono:

@@ -99,7 +99,8 @@ class GnssEventBuilder:
         self.x0 = None if x0_ecef_m is None else np.asarray(x0_ecef_m, float)
         self.last_fix = self.x0
         self.interval_s = interval_s
-        self._tags: list[float] = []
+        from ..gnss.epochs import EpochGrid
+        self._grid = EpochGrid(interval_s)
         self._base: list[CodeObservables] = []
         self._max_base = max_base_epochs
         self.n_epochs = 0
@@ -112,15 +113,16 @@ class GnssEventBuilder:
 
     def event(self, rover_epoch: Observations) -> GnssEvent:
         """The event of one rover epoch (one epoch of ``Observations``)."""
-        from ..gnss.epochs import causal_intervals_s
+        from ..errors import InputFileError
         from ..gnss.time import gps_seconds
 
         g = self.g
         rc = code_observables(rover_epoch, self.nav, self.systems)
         t = float(gps_seconds(rc.epoch_week, rc.epoch_tow_s)[0])
-        if len(self._tags) <= 10:
-            self._tags.append(t)
-        iv = causal_intervals_s(np.array(self._tags), self.interval_s)[-1:]
+        try:
+            nominal = np.array([self._grid.nominal(t)])
+        except ValueError as exc:
+            raise InputFileError(rc.source or "rover stream", str(exc)) from None
         wls = solve_snapshot(rc, self.spp, self.nav, x0_ecef_m=self.x0, method="wls")
         corr = var = None
         if self._base and self.base_pos is not None:
@@ -128,7 +130,7 @@ class GnssEventBuilder:
             corr, var, _ = record_corrections(rc, bc, self.base_pos, SppConfig(elev_mask_deg=g.elev_mask_deg,
                                                                                 iono=False), causal=True)
         (ep,) = build_epochs(rc, wls, self.nav, g.elev_mask_deg, g.cn0_mask_dbhz, g.pseudorange_sigma0_m,
-                             g.doppler_sigma_m_s, corr, var, x0_ecef_m=self.last_fix, intervals_s=iv,
+                             g.doppler_sigma_m_s, corr, var, x0_ecef_m=self.last_fix, nominal_s=nominal,
                              first_index=self.n_epochs, first_record=self.n_records)
         if np.isfinite(wls.pos_ecef_m[0]).all():
             self.last_fix = wls.pos_ecef_m[0].copy()

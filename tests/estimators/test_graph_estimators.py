@@ -82,3 +82,47 @@ def test_causal_intervals_know_only_the_steps_so_far():
     cut = causal_intervals_s(tags[:3])
     assert np.array_equal(cut, iv[:3])  # a shorter file gives its epochs the same grid
     assert causal_intervals_s(tags, header_interval_s=0.2) == pytest.approx(np.full(6, 0.2))
+
+
+def test_causal_intervals_distrust_a_header_the_tags_contradict():
+    from pgnss_graph.gnss.epochs import causal_intervals_s
+
+    tags = 100.0 + 0.2 * np.arange(8)  # 5 Hz data whose header says INTERVAL 1.000
+    iv = causal_intervals_s(tags, header_interval_s=1.0)
+    assert iv[0] == 1.0  # nothing contradicts the header before the first step
+    assert iv[1:] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("tags, expected", [
+    # clock-offset tags of a 1 Hz receiver: snapped to whole seconds
+    ([0.997, 1.997, 2.998, 3.997, 5.001], [0.997, 2.0, 3.0, 4.0, 5.0]),
+    # 5 Hz float noise, a missing epoch: on the 0.2 s grid
+    ([10.0, 10.2, 10.3999998, 10.6000001, 11.0, 11.2], [10.0, 10.2, 10.4, 10.6, 11.0, 11.2]),
+    # irregular spacing far off the grid: each tag keeps its time (no two epochs share one)
+    ([20.0, 20.2, 20.4, 20.55, 20.6, 20.8, 20.93], [20.0, 20.2, 20.4, 20.55, 20.6, 20.8, 20.93]),
+])
+def test_epoch_grid_snaps_only_clock_offsets(tags, expected):
+    from pgnss_graph.gnss.epochs import EpochGrid
+
+    out = EpochGrid().map(np.array(tags))
+    assert out == pytest.approx(expected, abs=1e-9)
+    assert np.all(np.diff(out) > 0)
+    # causal: one tag at a time gives the same times
+    g = EpochGrid()
+    assert [g.nominal(t) for t in tags] == pytest.approx(list(out), abs=0)
+
+
+def test_epoch_grid_with_a_wrong_header_interval_keeps_5hz_epochs_apart():
+    from pgnss_graph.gnss.epochs import EpochGrid
+
+    tags = 300.0 + 0.2 * np.arange(20) + np.tile([0.0, -2e-7, 1e-7, 0.0], 5)
+    out = EpochGrid(header_interval_s=1.0).map(tags)
+    assert np.all(np.diff(out) > 0.1)
+    assert np.max(np.abs(out - tags)) < 1e-6
+
+
+def test_epoch_grid_rejects_repeated_tags():
+    from pgnss_graph.gnss.epochs import EpochGrid
+
+    with pytest.raises(ValueError, match="repeated or out-of-order"):
+        EpochGrid().map(np.array([1.0, 2.0, 2.0]))
