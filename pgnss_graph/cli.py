@@ -93,7 +93,7 @@ def spp(
         from .evaluation.report_text import stats_table
         from .evaluation.trajectory_io import Trajectory, read_trajectory
         est = Trajectory(sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m, sol.available)
-        typer.echo(stats_table({m: evaluate(est, read_trajectory(truth))}))
+        typer.echo(stats_table({m: evaluate(est, read_trajectory(truth, truth=True))}))
 
 
 @app.command("eval")
@@ -114,7 +114,7 @@ def eval_cmd(
 
     origin = static_point(enu_origin).pos_ecef_m[0] if enu_origin else None
     est = read_trajectory(estimate, enu_origin_ecef_m=origin)
-    tr = read_trajectory(truth, enu_origin_ecef_m=origin)
+    tr = read_trajectory(truth, enu_origin_ecef_m=origin, truth=True)
     stats = evaluate(est, tr, max_dt_s=max_dt)
     if stats.n_epochs == 0:
         raise PgnssError(f"{estimate} and {truth} share no epoch: check the time spans")

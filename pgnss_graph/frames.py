@@ -21,6 +21,22 @@ import pymap3d
 
 WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
 
+#: ellipsoidal heights a ground receiver (or a city model's origin) can have: the Dead Sea shore
+#: to above the highest mountain; anything else in a configuration or a ground truth is a typo
+HEIGHT_RANGE_M = (-500.0, 9000.0)
+
+
+def geodetic_problem(lat_deg: float, lon_deg: float, height_m: float | None = None) -> str | None:
+    """Why a latitude / longitude (degrees) / height (m) cannot be a place on the ground, or None."""
+    if not (np.isfinite(lat_deg) and -90.0 <= lat_deg <= 90.0):
+        return f"latitude {lat_deg:g} deg is outside -90..90"
+    if not (np.isfinite(lon_deg) and -180.0 <= lon_deg <= 180.0):
+        return f"longitude {lon_deg:g} deg is outside -180..180"
+    lo, hi = HEIGHT_RANGE_M
+    if height_m is not None and not (np.isfinite(height_m) and lo <= height_m <= hi):
+        return f"height {height_m:g} m is outside {lo:g}..{hi:g} m"
+    return None
+
 
 def geodetic_to_ecef(lat_rad: np.ndarray | float, lon_rad: np.ndarray | float,
                      height_m: np.ndarray | float) -> np.ndarray:

@@ -190,7 +190,7 @@ def load_dataset(cfg: RunConfig, progress: Progress | None = None) -> Dataset:
 def _read_truth(spec) -> Trajectory:
     from ..evaluation.trajectory_io import read_trajectory
 
-    return read_trajectory(spec)
+    return read_trajectory(spec, truth=True)
 
 
 def _rotation_of(ext: dict | None) -> np.ndarray | None:

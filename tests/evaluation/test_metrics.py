@@ -84,3 +84,48 @@ def test_readers_detect_formats(tmp_path):
         read_trajectory(tum)
     tr = read_trajectory(tum, enu_origin_ecef_m=ORIGIN)
     assert np.allclose(FRAME.to_enu(tr.pos_ecef_m), [[1, 2, 3]])
+
+
+SOL_HEADER = "gps_week,tow_s,status,x_m,y_m,z_m,lat_deg,lon_deg,height_m,n_sat,hdop\n"
+SOL_ROW = "2051,{t},fix,-2419215.0,5385498.0,2405403.0,22.3,114.2,5.0,8,1.0\n"
+
+
+@pytest.mark.parametrize("text, message", [
+    # a last row cut mid-number: before issue 12 read as a fix 2,000 km off
+    (SOL_HEADER + SOL_ROW.format(t=1.0) + "2051,2.0,fix,-2419215.0,5385498.0,24", r"gt\.csv:3: row has 6 fields"),
+    ("2051,1,22.3,114.2,5.0\n2051,2,95.0,114.2,5.0\n", r"gt\.csv:2: latitude 95 deg"),
+    ("2051,1,22.3,114.2,5.0\n2051,2,22.3,214.2,5.0\n", r"gt\.csv:2: longitude 214.2 deg"),
+    ("2051,1,22.3,114.2,5.0\n2051,2,nan,114.2,5.0\n", r"gt\.csv:2: latitude nan"),
+    (SOL_HEADER + "2051,1.0,fix,nan,5385498.0,2405403.0,,,,8,1.0\n", r"gt\.csv:2: position .* not finite"),
+    ("2051,1,22.3,114.2,5.0\n2051,nan,22.3,114.2,5.0\n", r"gt\.csv:2: time is not finite"),
+    ("2051,1,22.3,114.2,5.0\n2051,1,22.4,114.2,5.0\n", r"gt\.csv:2: epoch .* repeats line 1 .* m apart"),
+    ("2051,1,22.3,114.2,5.0\n2051,2,22.3,114.2,50000\n", r"gt\.csv:2: ground-truth position is 50000 m"),
+])
+def test_readers_reject_impossible_rows_naming_the_line(tmp_path, text, message):
+    p = tmp_path / "gt.csv"
+    p.write_text(text)
+    with pytest.raises(InputFileError, match=message):
+        read_trajectory(p, truth=True)
+
+
+def test_repeated_truth_epochs_are_dropped_once_with_a_warning(tmp_path, caplog):
+    p = tmp_path / "gt.csv"
+    p.write_text("2051,1,22.3,114.2,5.0\n2051,2,22.3,114.2,5.0\n2051,2,22.3,114.2,5.0\n"
+                 "2051,2,22.3,114.2,5.2\n2051,3,22.3,114.2,5.0\n")
+    tr = read_trajectory(p, truth=True)
+    assert tr.t_gps_s.tolist() == [2051 * 604800 + s for s in (1.0, 2.0, 3.0)]
+    assert "2 repeated epoch(s) dropped" in caplog.text and "line 3" in caplog.text
+    est = Trajectory(tr.t_gps_s.copy(), tr.pos_ecef_m.copy(), np.ones(3, bool))
+    assert evaluate(est, tr).n_epochs == 3  # counted once each
+
+
+def test_estimates_may_be_far_off_but_truth_and_points_may_not(tmp_path):
+    p = tmp_path / "est.csv"
+    p.write_text(SOL_HEADER + "2051,1.0,fix,-2419215.0,5385498.0,2455403.0,,,,8,1.0\n")  # 50 km off
+    assert read_trajectory(p).available.all()
+    with pytest.raises(InputFileError, match="from the ellipsoid"):
+        read_trajectory(p, truth=True)
+    for text, message in (("95,114,0", "latitude 95"), ("22,114,20000", "height 20000"),
+                          ("1e7,0,0", "from the ellipsoid"), ("22,nan,0", "not finite")):
+        with pytest.raises(InputFileError, match=message):
+            static_point(text)
