@@ -24,6 +24,12 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Perception-aided GNSS positioning in urban canyons.")
 
 
+def _check_number(flag: str, value: float | None, ok, what: str) -> None:
+    """A numeric flag must be finite and satisfy ``ok`` (None: not given)."""
+    if value is not None and not (math.isfinite(value) and ok(value)):
+        raise PgnssError(f"{flag} must be {what}, not {value:g}")
+
+
 def _version_callback(value: bool) -> None:
     if value:
         typer.echo(f"pgnss_graph {__version__}")
@@ -64,7 +70,11 @@ def spp(
     m = method or ("dgnss" if base else "wls")
     if m not in ("ls", "wls", "dgnss"):
         raise PgnssError(f"--method must be ls, wls or dgnss, not {m!r}")
-    bpos = parse_xyz(base_pos) if base_pos else None
+    _check_number("--elev-mask", elev_mask, lambda v: 0 <= v < 90, "an elevation in degrees, 0 <= DEG < 90")
+    try:
+        bpos = parse_xyz(base_pos) if base_pos else None
+    except PgnssError as exc:
+        raise PgnssError(f"--base-pos: {exc}") from None
     run = snapshot_from_files(obs, nav, method=m, systems=parse_systems(systems),
                               elev_mask_deg=elev_mask, base_obs_path=base, base_pos_ecef_m=bpos)
     sol = run.solution
@@ -112,7 +122,8 @@ def eval_cmd(
     from .evaluation.report_text import stats_table
     from .evaluation.trajectory_io import read_trajectory, static_point
 
-    origin = static_point(enu_origin).pos_ecef_m[0] if enu_origin else None
+    _check_number("--max-dt", max_dt, lambda v: v > 0, "a positive number of seconds")
+    origin = static_point(enu_origin, "--enu-origin").pos_ecef_m[0] if enu_origin else None
     est = read_trajectory(estimate, enu_origin_ecef_m=origin)
     tr = read_trajectory(truth, enu_origin_ecef_m=origin, truth=True)
     stats = evaluate(est, tr, max_dt_s=max_dt)
@@ -193,8 +204,8 @@ def stream(
 
     if method not in ("fusion", "gnss", "ukf"):
         raise PgnssError(f"--method must be fusion, gnss or ukf, not {method!r}")
-    if not (speed > 0 and math.isfinite(speed)):
-        raise PgnssError(f"--speed must be a positive number, not {speed}")
+    _check_number("--speed", speed, lambda v: v > 0, "a positive number")
+    _check_number("--until", until, lambda v: v > 0, "a positive number of seconds")
     ds = api.load_dataset(config)
     nav = api.ukf(ds) if method == "ukf" else api.navigator(ds, method)
     t_end = None if until is None else ds.gnss().events[0].t_s + until
@@ -293,16 +304,34 @@ def _with_progress(work, quiet: bool, stages: dict[str, str]):
         return work(cb)
 
 
+def _click_error_class() -> type[Exception]:
+    """Click's ``ClickException`` (typer >= 0.28 vendors click, older versions use click's own)."""
+    return next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
+
+
 def main() -> None:
-    """Console-script entry point: clean messages and exit codes for expected errors."""
+    """Console-script entry point: clean messages and exit codes for expected errors.
+
+    A :class:`PgnssError` is one ``error:`` line and exit code 1; a command-line usage error
+    (unknown option, a flag that is not a number, a missing argument) one ``error:`` line and
+    exit code 2, as usual for command lines.
+    """
+    click_error = _click_error_class()
     try:
-        app()
+        rv = app(standalone_mode=False)
     except PgnssError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)
-    except KeyboardInterrupt:
+    except click_error as exc:
+        if type(exc).__name__ != "NoArgsIsHelpError":  # else the help is already printed
+            ctx = getattr(exc, "ctx", None)
+            hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+            typer.echo(f"error: {' '.join(exc.format_message().split())}{hint}", err=True)
+        sys.exit(exc.exit_code)
+    except (KeyboardInterrupt, typer.Abort):
         typer.echo("interrupted", err=True)
         sys.exit(130)
+    sys.exit(rv if isinstance(rv, int) else 0)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,8 @@ from .lidar.odometry import OdometrySettings
 from .methods import Method
 from .navigation.odometry_gate import OdometryGateSettings
 from .perception.cn0_model import Cn0Prior
-from .sim.scenario import CONFIG_DIR, builtin_or_path, load_yaml_model
+from .frames import HEIGHT_RANGE_M, ecef_to_geodetic, geodetic_problem
+from .sim.scenario import CONFIG_DIR, AnglesDeg, LeverArm, builtin_or_path, load_yaml_model
 
 
 class DatasetKind(str, Enum):
@@ -34,14 +35,15 @@ class DatasetKind(str, Enum):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # no NaN / infinity anywhere in a configuration (``.nan`` or ``.inf`` in YAML is a typo)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class Extrinsic(_Model):
     """A sensor pose in the body frame: translation (m) and roll, pitch, yaw (deg, ZYX)."""
 
-    translation_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rotation_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    translation_m: LeverArm = (0.0, 0.0, 0.0)
+    rotation_rpy_deg: AnglesDeg = (0.0, 0.0, 0.0)
 
     def rotation_matrix(self):
         from scipy.spatial.transform import Rotation
@@ -67,7 +69,7 @@ class Dataset(_Model):
     truth: Optional[str] = Field(None, description="file, or 'lat,lon,h' of a static point")
     truth_label: str = "ground truth"
     systems: str = "GC"
-    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lever_arm_m: LeverArm = (0.0, 0.0, 0.0)
     lidar: Optional[Path] = Field(None, description="ROS1/ROS2 bag, KITTI .bin folder or PCD files")
     lidar_rate_hz: float = Field(10.0, gt=0, description="frame rate of files without time stamps")
     T_body_lidar: Optional[Extrinsic] = None
@@ -76,6 +78,25 @@ class Dataset(_Model):
     city_default_height_m: float = Field(10.0, gt=0, description="OSM buildings without a height")
     enu_origin: Optional[tuple[float, float, float]] = Field(
         None, description="lat_deg, lon_deg, h_m of the local frame (default: the rover's approximate position)")
+
+    @field_validator("enu_origin")
+    @classmethod
+    def _on_the_ground(cls, v):
+        why = None if v is None else geodetic_problem(*v)
+        if why:
+            raise ValueError(f"(lat_deg, lon_deg, h_m): {why}")
+        return v
+
+    @field_validator("base_pos_ecef_m")
+    @classmethod
+    def _ecef_on_the_ground(cls, v):
+        if v is not None:
+            h = float(ecef_to_geodetic(v)[2])
+            lo, hi = HEIGHT_RANGE_M
+            if not lo <= h <= hi:
+                raise ValueError(f"ECEF position {v} is {h:.0f} m from the ellipsoid (outside "
+                                 f"{lo:g}..{hi:g} m): not a base station")
+        return v
 
     @field_validator("systems")
     @classmethod
@@ -245,6 +266,14 @@ def load_run_config(path: str | Path | None) -> RunConfig:
     ds.city_model = res(ds.city_model)
     if ds.truth and not _looks_like_point(ds.truth):
         ds.truth = str(res(Path(ds.truth)))
+    elif ds.truth:
+        from .errors import InputFileError
+        from .evaluation.trajectory_io import static_point
+
+        try:
+            static_point(ds.truth)
+        except InputFileError as exc:
+            raise ConfigError(f"{p}: dataset.truth: {exc.message}") from None
     if ds.kind == DatasetKind.SIMULATED and ds.scenario is None:
         ds.scenario = CONFIG_DIR / "urban_canyon.yaml"
     if ds.kind == DatasetKind.RINEX:

@@ -82,6 +82,19 @@ def test_a_failing_method_marks_the_run_incomplete(tiny_run_config, tmp_path, mo
     ("dataset:\n  kind: rinex\n", "needs dataset.rover_obs"),
     ("dataset:\n  kind: rinex\n  rover_obs: nope.obs\n  nav: [nope.nav]\n", "dataset file not found"),
     ("methods: [wls, magic]\n", "methods.1"),
+    # issue 12: never silently the built-in 5-minute simulation, no impossible values
+    ("", "the run configuration is empty"),
+    ("# all comments\n\n", "the run configuration is empty"),
+    ("dataset:\n  lever_arm_m: [1000000, 0, 0]\n", "dataset.lever_arm_m: a lever arm .* of 1e\\+06 m"),
+    ("dataset:\n  T_body_lidar: {translation_m: [0, 20, 0]}\n", "T_body_lidar.translation_m"),
+    ("dataset:\n  T_body_lidar: {rotation_rpy_deg: [.nan, 0, 0]}\n", "rotation_rpy_deg.0: Input should be a finite"),
+    ("dataset:\n  enu_origin: [95, 114, 5]\n", "dataset.enu_origin: .*latitude 95"),
+    ("dataset:\n  enu_origin: [22, 190, 5]\n", "dataset.enu_origin: .*longitude 190"),
+    ("dataset:\n  enu_origin: [22, 114, 12000]\n", "dataset.enu_origin: .*height 12000"),
+    ("dataset:\n  base_pos_ecef_m: [1, 2, 3]\n", "dataset.base_pos_ecef_m: .*from the ellipsoid"),
+    ("dataset:\n  truth: '95,114,5'\n", "dataset.truth: .*latitude 95"),
+    ("snapshot:\n  elev_mask_deg: .inf\n", "snapshot.elev_mask_deg"),
+    ("graph:\n  lag_s: [5\n", r"bad\.yaml:3: not valid YAML"),
 ])
 def test_bad_run_configs(tmp_path, text, message):
     p = tmp_path / "bad.yaml"

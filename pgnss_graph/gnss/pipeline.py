@@ -60,6 +60,12 @@ def parse_xyz(text: str) -> np.ndarray:
         raise PgnssError(f"cannot read a position from {text!r}: expected X,Y,Z in ECEF metres") from None
     if vals.size != 3 or not np.all(np.isfinite(vals)) or np.linalg.norm(vals) < 6.0e6:
         raise PgnssError(f"{text!r} is not an ECEF position near the Earth's surface (X,Y,Z metres)")
+    from ..frames import HEIGHT_RANGE_M, ecef_to_geodetic
+
+    h = float(ecef_to_geodetic(vals)[2])
+    if not HEIGHT_RANGE_M[0] <= h <= HEIGHT_RANGE_M[1]:
+        raise PgnssError(f"{text!r} is not an ECEF position near the Earth's surface (X,Y,Z metres): "
+                         f"{h:.0f} m from the ellipsoid")
     return vals
 
 

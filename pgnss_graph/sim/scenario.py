@@ -7,12 +7,14 @@ into one :class:`~pgnss_graph.errors.ConfigError` naming the file and the offend
 
 from __future__ import annotations
 
+import math
 from enum import Enum
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator,
+                      model_validator)
 
 from ..errors import ConfigError
 
@@ -20,8 +22,33 @@ from ..errors import ConfigError
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
 
+#: a sensor farther than this from the body origin is a unit mix-up (mm for m), not a vehicle
+MAX_LEVER_ARM_M = 10.0
+
+
+def _lever_arm(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    n = math.sqrt(sum(x * x for x in v))
+    if not n <= MAX_LEVER_ARM_M:
+        raise ValueError(f"a lever arm / translation of {n:g} m is not on a vehicle "
+                         f"(at most {MAX_LEVER_ARM_M:g} m from the body origin)")
+    return v
+
+
+def _angles(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    if not all(abs(x) <= 360.0 for x in v):
+        raise ValueError(f"roll, pitch, yaw must be finite angles within +-360 deg, got {v}")
+    return v
+
+
+#: body-frame offsets (m) and roll/pitch/yaw (deg) of a sensor, checked to be physically plausible
+LeverArm = Annotated[tuple[float, float, float], AfterValidator(_lever_arm)]
+AnglesDeg = Annotated[tuple[float, float, float], AfterValidator(_angles)]
+
+
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=False, validate_assignment=True)
+    # no NaN / infinity anywhere in a configuration (``.nan`` or ``.inf`` in YAML is a typo)
+    model_config = ConfigDict(extra="forbid", frozen=False, validate_assignment=True,
+                              allow_inf_nan=False)
 
 
 class Origin(_Model):
@@ -118,10 +145,10 @@ class Vehicle(_Model):
 class Extrinsics(_Model):
     """Sensor placements in the body frame (x forward, y left, z up), metres / degrees."""
 
-    antenna_lever_arm_m: tuple[float, float, float] = (-0.3, 0.0, 1.45)
-    lidar_translation_m: tuple[float, float, float] = (0.0, 0.0, 1.35)
-    lidar_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    imu_translation_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    antenna_lever_arm_m: LeverArm = (-0.3, 0.0, 1.45)
+    lidar_translation_m: LeverArm = (0.0, 0.0, 1.35)
+    lidar_rpy_deg: AnglesDeg = (0.0, 0.0, 0.0)
+    imu_translation_m: LeverArm = (0.0, 0.0, 0.0)
 
 
 class Traffic(_Model):
@@ -274,10 +301,20 @@ def load_yaml_model(path: Path, model: type[BaseModel], what: str):
     naming the file (missing, not YAML, not a mapping, unknown key, invalid value)."""
     if not path.exists():
         raise ConfigError(f"{path}: {what} not found")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a {what} (YAML)")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file, expected a {what} (YAML)") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the {what} ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        raise ConfigError(_yaml_error_line(path, exc)) from None
+    if data is None:  # empty or only comments: never silently run the defaults
+        raise ConfigError(f"{path}: the {what} is empty (write {{}} to take every default)")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a {what} must be a mapping of sections")
     try:
@@ -286,12 +323,22 @@ def load_yaml_model(path: Path, model: type[BaseModel], what: str):
         raise ConfigError(f"{path}: " + format_validation_error(exc)) from None
 
 
+def _yaml_error_line(path: Path, exc: yaml.YAMLError) -> str:
+    """A YAML syntax error as one line: 'file:line: not valid YAML: problem (context)'."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f"{path}:{mark.line + 1}" if mark is not None else f"{path}"
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    context = getattr(exc, "context", None)
+    return f"{where}: not valid YAML: {problem}" + (f" ({context})" if context else "")
+
+
 def format_validation_error(exc: ValidationError) -> str:
     """One line per problem: 'section.key: message'."""
     parts = []
     for err in exc.errors():
         loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
         msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
+        msg = msg.removeprefix("Value error, ")
         parts.append(f"{loc}: {msg}")
     return "; ".join(parts)
 

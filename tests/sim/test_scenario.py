@@ -27,6 +27,10 @@ def test_default_is_the_urban_canyon():
     ("city:\n  layout: geojson\n  footprints_file: x.geojson\n", "needs vehicle.waypoints_enu_m"),
     ("- just\n- a list\n", "mapping of sections"),
     ("city: [unclosed\n", "not valid YAML"),
+    ("", "the scenario file is empty"),
+    ("extrinsics:\n  antenna_lever_arm_m: [0, 0, 1450]\n", "extrinsics.antenna_lever_arm_m: a lever arm"),
+    ("extrinsics:\n  lidar_rpy_deg: [0, .inf, 0]\n", "extrinsics.lidar_rpy_deg.1"),
+    ("vehicle:\n  duration_s: .inf\n", "vehicle.duration_s: Input should be a finite number"),
 ])
 def test_bad_scenarios_name_the_problem(tmp_path, text, message):
     p = tmp_path / "bad.yaml"
