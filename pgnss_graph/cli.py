@@ -7,7 +7,6 @@ exit code 1; an unexpected exception keeps its traceback (that is a bug to repor
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import sys
@@ -64,7 +63,7 @@ def spp(
 ) -> None:
     """Single-point (LS/WLS) or code-differential (DGNSS) positions for every rover epoch."""
     from .gnss.pipeline import parse_systems, parse_xyz, snapshot_from_files
-    from .io.solution_files import write_pos, write_solution_csv
+    from .io.solution_files import check_writable_file, write_pos, write_solution_csv
 
     t0 = time.perf_counter()
     m = method or ("dgnss" if base else "wls")
@@ -75,10 +74,15 @@ def spp(
         bpos = parse_xyz(base_pos) if base_pos else None
     except PgnssError as exc:
         raise PgnssError(f"--base-pos: {exc}") from None
+    out = out or Path(f"{obs.stem}_{m}.csv")
+    check_writable_file(out, "--out")  # every destination before anything is written
+    if pos:
+        check_writable_file(pos, "--pos")
+        if pos.absolute() == out.absolute():
+            raise PgnssError(f"--pos {pos}: is the --out file too; give the .pos another name")
     run = snapshot_from_files(obs, nav, method=m, systems=parse_systems(systems),
                               elev_mask_deg=elev_mask, base_obs_path=base, base_pos_ecef_m=bpos)
     sol = run.solution
-    out = out or Path(f"{obs.stem}_{m}.csv")
     write_solution_csv(out, sol.week, sol.tow_s, sol.status, sol.pos_ecef_m, sol.n_sat, sol.hdop)
     written = [str(out)]
     if pos:
@@ -123,6 +127,9 @@ def eval_cmd(
     from .evaluation.trajectory_io import read_trajectory, static_point
 
     _check_number("--max-dt", max_dt, lambda v: v > 0, "a positive number of seconds")
+    if out:
+        from .io.solution_files import check_writable_file
+        check_writable_file(out, "--out")
     origin = static_point(enu_origin, "--enu-origin").pos_ecef_m[0] if enu_origin else None
     est = read_trajectory(estimate, enu_origin_ecef_m=origin)
     tr = read_trajectory(truth, enu_origin_ecef_m=origin, truth=True)
@@ -131,9 +138,8 @@ def eval_cmd(
         raise PgnssError(f"{estimate} and {truth} share no epoch: check the time spans")
     typer.echo(stats_table({estimate.stem: stats}))
     if out:
-        from .io.solution_files import atomic_write
-        with atomic_write(out) as f:
-            json.dump({"estimate": str(estimate), "truth": str(truth), **stats.as_dict()}, f, indent=2)
+        from .io.solution_files import write_json
+        write_json(out, {"estimate": str(estimate), "truth": str(truth), **stats.as_dict()})
         typer.echo(f"wrote {out}")
 
 
@@ -148,6 +154,9 @@ def simulate(
     from .sim.scenario import load_scenario
     from .sim.simulate import simulate as run_simulation
 
+    from .io.solution_files import check_writable_folder
+
+    check_writable_folder(out, "--out")
     sc = load_scenario(scenario)
     summary = _with_progress(lambda cb: run_simulation(sc, out, cb), quiet,
                              {"world": "building the world", "gnss": "GNSS signals",
@@ -172,6 +181,9 @@ def run(
     from .pipeline import RunPipeline
 
     cfg = load_run_config(config)
+    if out is not None:
+        from .pipeline.outputs import check_run_folder
+        check_run_folder(out, "--out")
     out = out or Path("runs") / f"{cfg.run_name}-{time.strftime('%Y%m%d-%H%M%S')}"
     result = _with_progress(lambda cb: RunPipeline(cfg, out, cb).run(), quiet, {})
     if result.stats:
@@ -206,6 +218,9 @@ def stream(
         raise PgnssError(f"--method must be fusion, gnss or ukf, not {method!r}")
     _check_number("--speed", speed, lambda v: v > 0, "a positive number")
     _check_number("--until", until, lambda v: v > 0, "a positive number of seconds")
+    if out != "-":
+        from .io.solution_files import check_writable_file
+        check_writable_file(out, "--out")
     ds = api.load_dataset(config)
     nav = api.ukf(ds) if method == "ukf" else api.navigator(ds, method)
     t_end = None if until is None else ds.gnss().events[0].t_s + until
@@ -235,8 +250,11 @@ def calibrate(
     """Fit the city-model match covariance so that its NEES is consistent against the truth."""
     from .calibrate import calibrate as run_calibration
     from .config import CONFIG_DIR, load_run_config
-    from .io.solution_files import atomic_write
+    from .io.solution_files import atomic_write, check_writable_file, check_writable_folder
 
+    check_writable_file(out, "--out")
+    if run_dir is not None:
+        check_writable_folder(run_dir, "--run-dir")
     srcs = configs or [CONFIG_DIR / "run_calibration_canyon.yaml", CONFIG_DIR / "run_calibration_canyon_b.yaml"]
     cfgs = [load_run_config(p) for p in srcs]
     run_dir = run_dir or Path("runs") / f"calibrate-{time.strftime('%Y%m%d-%H%M%S')}"

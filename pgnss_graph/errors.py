@@ -33,6 +33,24 @@ class InputFileError(PgnssError):
         super().__init__(f"{where}: {message}")
 
 
+class OutputError(PgnssError):
+    """An output file or folder that cannot be written (read-only folder, a file where a folder
+    must be, a folder where a file must be). Raised before anything is written where possible.
+
+    Parameters
+    ----------
+    path : output concerned
+    message : what is wrong
+    flag : the command-line option that named it (``--out``), if any
+    """
+
+    def __init__(self, path: str | Path, message: str, flag: str | None = None) -> None:
+        self.path = Path(path)
+        self.flag = flag
+        self.message = message
+        super().__init__(f"{flag + ' ' if flag else ''}{self.path}: {message}")
+
+
 class RinexError(InputFileError):
     """A RINEX file that cannot be read (unknown version, garbled or truncated record)."""
 

@@ -178,3 +178,63 @@ def test_fusion_with_the_preintegrated_imu_on_the_short_drive(tmp_path):
     m = res.metrics["methods"]
     assert m["fusion_fixed_lag"]["availability"] == 1.0 and m["fusion_fixed_lag"]["h_mean_m"] <= 1.3
     assert m["fusion_batch"]["h_mean_m"] <= 1.3  # measured 0.94 (fixed-lag) on this drive
+
+
+def test_a_reused_run_folder_keeps_nothing_stale_and_no_user_file_is_deleted(tmp_path):
+    from pgnss_graph.errors import OutputError
+    from pgnss_graph.pipeline.outputs import prepare_run_folder
+
+    old = tmp_path / "old_run"
+    (old / "trajectories").mkdir(parents=True)
+    (old / "plots").mkdir()
+    (old / "config.yaml").write_text(yaml.safe_dump({"name": "x", "dataset": {}, "methods": ["wls"]}))
+    for f in ("metrics.json", "report.md", "trajectories/ukf.csv", "trajectories/ukf.tum",
+              "plots/error_cdf.png", "notes.txt", "trajectories/README"):
+        (old / f).write_text("x")
+    prepare_run_folder(old)
+    left = sorted(str(p.relative_to(old)) for p in old.rglob("*") if p.is_file())
+    assert left == ["config.yaml", "notes.txt", "trajectories/README"]
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("x")
+    with pytest.raises(OutputError, match="not a run folder"):
+        prepare_run_folder(mine)
+    assert (mine / "thesis.tex").exists()
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputError, match="is a file"):
+        prepare_run_folder(tmp_path / "f" / "run")
+
+
+def test_stale_partial_simulations_are_removed_when_the_cache_next_runs(tmp_path, monkeypatch):
+    import os
+
+    import pgnss_graph.sim.simulate as sim
+    from pgnss_graph.pipeline.dataset import simulated_dataset
+
+    monkeypatch.setenv("PGNSS_CACHE_DIR", str(tmp_path / "cache"))
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    cache = tmp_path / "cache" / "sim"
+    stale, alive = cache / f".other-1234.partial-{dead.pid}", cache / f".other-1234.partial-{os.getpid()}"
+    for d in (stale, alive):
+        (d / "sensors").mkdir(parents=True)
+        (d / "rover.obs").write_text("x")
+    (cache / ".notes.partial-x").mkdir()  # not ours: no process id
+    calls = []
+
+    def fake_simulate(sc, out, progress):
+        calls.append(out)
+        out.mkdir()
+        (out / "summary.json").write_text("{}")
+
+    monkeypatch.setattr(sim, "simulate", fake_simulate)
+    simulated_dataset(CONFIG_DIR / "short_test.yaml", lambda s, f: None)
+    assert len(calls) == 1 and not stale.exists() and alive.exists() and (cache / ".notes.partial-x").exists()
+
+
+def test_json_outputs_write_null_for_nan(tmp_path):
+    from pgnss_graph.io.solution_files import write_json
+
+    p = write_json(tmp_path / "m.json", {"h_mean_m": float("nan"), "n": np.int64(3),
+                                         "v": [np.float32(1.5), float("inf")], "ok": np.bool_(True)})
+    assert json.loads(p.read_text()) == {"h_mean_m": None, "n": 3, "v": [1.5, None], "ok": True}

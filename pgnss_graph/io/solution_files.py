@@ -6,6 +6,7 @@ crash never leaves a partial file that looks finished.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from contextlib import contextmanager
@@ -15,6 +16,7 @@ from typing import Iterator, TextIO
 import numpy as np
 
 from .. import __version__
+from ..errors import OutputError
 from ..frames import ecef_to_geodetic
 from ..gnss.time import gps_to_civil, normalise
 
@@ -22,22 +24,102 @@ CSV_COLUMNS = ("gps_week", "tow_s", "status", "x_m", "y_m", "z_m", "lat_deg", "l
                "height_m", "n_sat", "hdop")
 
 
+def _existing_ancestor(p: Path, flag: str | None, target: Path) -> Path:
+    """The nearest folder of ``p`` (itself included) that exists; an ancestor that is a file
+    raises :class:`OutputError`."""
+    q = p
+    while not q.exists():
+        if q.parent == q:
+            break
+        q = q.parent
+    if not q.is_dir():
+        raise OutputError(target, f"{q} is a file, not a folder", flag)
+    return q
+
+
+def _probe(folder: Path, target: Path, flag: str | None) -> None:
+    """Create and remove a file in ``folder``: the only test that holds for root, read-only
+    mounts and ACLs alike."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".pgnss-probe-", dir=folder)
+    except OSError as exc:
+        raise OutputError(target, f"cannot write in {folder} ({exc.strerror})", flag) from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def check_writable_file(path: str | Path, flag: str | None = None) -> Path:
+    """Raise :class:`OutputError` unless ``path`` can be written as a file (its folder exists or
+    can be created, and is writable); nothing is created. Call it for every output of a command
+    before writing the first one."""
+    p = Path(path)
+    if p.is_dir() or str(path).endswith(("/", os.sep)):
+        raise OutputError(p, "is a folder, expected a file name", flag)
+    _probe(_existing_ancestor(p.absolute().parent, flag, p), p, flag)
+    return p
+
+
+def check_writable_folder(path: str | Path, flag: str | None = None) -> Path:
+    """Raise :class:`OutputError` unless ``path`` is a writable folder or can be created as one."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputError(p, "exists and is a file, expected a folder", flag)
+    _probe(_existing_ancestor(p.absolute(), flag, p), p, flag)
+    return p
+
+
 @contextmanager
 def atomic_write(path: str | Path) -> Iterator[TextIO]:
-    """Open ``path`` for writing through a temporary file renamed into place on success."""
+    """Open ``path`` for writing through a temporary file renamed into place on success.
+
+    A destination that cannot be written raises :class:`OutputError` naming it."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    if target.is_dir():
+        raise OutputError(target, "is a folder, expected a file name")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    except OSError as exc:
+        raise OutputError(target, f"cannot write ({exc.strerror})") from None
     try:
         with os.fdopen(fd, "w", newline="\n") as f:
             yield f
-        os.replace(tmp, target)
+        try:
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise OutputError(target, f"cannot write ({exc.strerror})") from None
     except BaseException:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
         raise
+
+
+def json_safe(obj):
+    """``obj`` with NaN / infinity as None (null) and numpy scalars as Python numbers: JSON has
+    no NaN, and a reader (``jq``, JavaScript, ``json.loads(strict)``) rejects it."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    return obj
+
+
+def write_json(path: str | Path, obj) -> Path:
+    """Write ``obj`` as indented JSON (atomically); non-finite numbers become null."""
+    with atomic_write(path) as f:
+        json.dump(json_safe(obj), f, indent=2, allow_nan=False)
+        f.write("\n")
+    return Path(path)
 
 
 def write_solution_csv(path: str | Path, week: np.ndarray, tow_s: np.ndarray, status: np.ndarray,

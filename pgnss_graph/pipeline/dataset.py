@@ -114,7 +114,7 @@ class Dataset:
 def simulated_dataset(scenario_path: Path, progress: Progress) -> Path:
     """The scenario's data set, simulated once and reused (keyed by the resolved scenario)."""
     from ..sim.scenario import load_scenario, scenario_to_yaml
-    from ..sim.simulate import simulate
+    from ..sim.simulate import remove_stale_partials, simulate
 
     sc = load_scenario(scenario_path)
     key = hashlib.sha256((scenario_to_yaml(sc) + __version__).encode()).hexdigest()[:12]
@@ -123,6 +123,7 @@ def simulated_dataset(scenario_path: Path, progress: Progress) -> Path:
         log.info("reusing the simulated data set in %s", d)
         return d
     d.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_partials(d.parent)  # of any interrupted simulation, not only this scenario's
     simulate(sc, d, lambda stage, f: progress(f"simulate: {stage}", f))
     return d
 

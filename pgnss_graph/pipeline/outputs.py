@@ -6,15 +6,16 @@ file that looks finished; the run folder's ``trajectories/`` holds exactly this 
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from .. import __version__
+from ..errors import OutputError
 from ..evaluation.metrics import ErrorStats, MatchedErrors, error_stats, match
-from ..io.solution_files import atomic_write
+from ..io.solution_files import check_writable_folder, write_json
 from ..navigation.nlos import decisions_per_record
 from .stages import Stages
 
@@ -23,6 +24,55 @@ log = logging.getLogger("pgnss_graph.run")
 #: online methods (causal) and offline ones (they look ahead), as the report states them
 ONLINE = ("fgo_fixed_lag", "fgo_fixed_lag_filter", "fusion_fixed_lag", "fusion_fixed_lag_filter", "ukf")
 OFFLINE = ("fgo_batch", "fgo_batch_raw", "fusion_batch")
+
+
+#: what a run writes into its folder, and clears from a previous run's folder it reuses
+RUN_FILES = ("metrics.json", "report.md", "calibration_matches.npz")
+RUN_SUBFOLDERS = {"trajectories": ("*.csv", "*.tum"), "plots": ("*.png",)}
+
+
+def is_run_folder(d: Path) -> bool:
+    """A folder a previous ``pgnss run`` wrote: its ``config.yaml`` is a resolved run configuration."""
+    cfg = Path(d) / "config.yaml"
+    if not cfg.is_file():
+        return False
+    try:
+        data = yaml.safe_load(cfg.read_text())
+    except (yaml.YAMLError, OSError, UnicodeDecodeError):
+        return False
+    return isinstance(data, dict) and {"dataset", "methods"} <= set(data)
+
+
+def check_run_folder(out: str | Path, flag: str | None = None) -> Path:
+    """Raise :class:`OutputError` unless ``out`` can be a run folder: writable (or creatable), and
+    empty or a previous run folder. Nothing is written."""
+    out = Path(out)
+    check_writable_folder(out, flag)
+    if out.is_dir() and any(out.iterdir()) and not is_run_folder(out):
+        raise OutputError(out, "exists, is not empty and is not a run folder (no config.yaml of a "
+                               "run): choose another folder", flag)
+    return out
+
+
+def prepare_run_folder(out: str | Path, flag: str | None = None) -> Path:
+    """Create the run folder, or clear a previous run's own outputs from it (its metrics, report,
+    trajectories and plots, never other files) so that nothing stale survives this run."""
+    out = check_run_folder(out, flag)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(out, f"cannot create the run folder ({exc.strerror})", flag) from None
+    if is_run_folder(out):
+        stale = [out / n for n in RUN_FILES] + list(out.glob(".*.part"))
+        for sub, patterns in RUN_SUBFOLDERS.items():
+            for pat in patterns + (".*.part",):
+                stale += list((out / sub).glob(pat))
+        for f in stale:
+            if f.is_file():
+                f.unlink()
+        if stale:
+            log.info("%s: cleared the previous run's outputs", out)
+    return out
 
 
 def _round(v) -> float | None:
@@ -88,8 +138,7 @@ class RunOutputs:
         fusion_block, fusion_plots = self._fusion()
         if fusion_block:
             metrics["fusion"] = fusion_block
-        with atomic_write(out / "metrics.json") as f:
-            json.dump(metrics, f, indent=2, allow_nan=False)
+        write_json(out / "metrics.json", metrics)  # NaN (a method without a fix) -> null
         plots: list[Path] = []
         if self.cfg.plots and matched:
             plots = self._plots(matched)
@@ -325,4 +374,4 @@ def _reasons(priors: dict) -> dict[str, int]:
     return dict(sorted(out.items(), key=lambda x: -x[1]))
 
 
-__all__ = ["RunOutputs", "ONLINE", "OFFLINE"]
+__all__ = ["RunOutputs", "ONLINE", "OFFLINE", "check_run_folder", "prepare_run_folder", "is_run_folder"]

@@ -21,7 +21,7 @@ from ..errors import PgnssError, SolverError
 from ..evaluation.metrics import ErrorStats
 from ..io.solution_files import atomic_write
 from .dataset import Dataset, Progress, load_dataset
-from .outputs import RunOutputs
+from .outputs import RunOutputs, prepare_run_folder
 from .stages import FUSION, NEEDS_WLS, SNAPSHOT, Stages
 
 log = logging.getLogger("pgnss_graph.run")
@@ -59,7 +59,7 @@ class RunPipeline:
 
     def run(self) -> RunResult:
         cfg = self.cfg
-        self.out.mkdir(parents=True, exist_ok=True)
+        prepare_run_folder(self.out)  # before any data is read or simulated
         with atomic_write(self.out / "config.yaml") as f:
             f.write(yaml.safe_dump(cfg.resolved(), sort_keys=False))
         self.progress("reading data", 0.0)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import shutil
 import time
 from dataclasses import dataclass
@@ -68,16 +69,56 @@ def _rpy_to_R(rpy_deg) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
+_PARTIAL = re.compile(r"^\.(?P<name>.+)\.partial-(?P<pid>\d+)$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def remove_stale_partials(folder: Path, name: str | None = None) -> list[Path]:
+    """Remove the ``.<name>.partial-<pid>`` folders an interrupted simulation left in ``folder``
+    (only those whose process is no longer alive; ``name``: only that data set's)."""
+    removed = []
+    if not folder.is_dir():
+        return removed
+    for d in folder.iterdir():
+        m = _PARTIAL.match(d.name)
+        if m is None or not d.is_dir() or (name is not None and m["name"] != name):
+            continue
+        if int(m["pid"]) != os.getpid() and not _pid_alive(int(m["pid"])):
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+            log.info("removed %s (left by an interrupted simulation)", d)
+    return removed
+
+
 def _prepare_out_dir(out_dir: Path) -> Path:
+    from ..errors import OutputError
+    from ..io.solution_files import check_writable_folder
+
     if out_dir.exists():
         if not out_dir.is_dir():
-            raise PgnssError(f"{out_dir}: exists and is not a folder")
+            raise OutputError(out_dir, "exists and is not a folder")
         if any(out_dir.iterdir()):
-            raise PgnssError(f"{out_dir}: output folder exists and is not empty (choose another "
-                             "--out or remove it)")
+            raise OutputError(out_dir, "output folder exists and is not empty (choose another "
+                                       "--out or remove it)")
+    check_writable_folder(out_dir.parent)  # the data set is built next to it and renamed
+    remove_stale_partials(out_dir.parent, out_dir.name)
     tmp = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    try:
+        tmp.mkdir(parents=True)
+    except OSError as exc:
+        raise OutputError(out_dir, f"cannot create the data set folder ({exc.strerror})") from None
     return tmp
 
 
@@ -88,17 +129,20 @@ def simulate(sc: Scenario, out_dir: str | Path,
     ``progress(stage, fraction)`` is called as the work advances (for progress bars).
     """
     t_start = time.perf_counter()
-    out = Path(out_dir)
+    out = Path(out_dir).absolute()  # '--out .' has no name to build a sibling folder from
     tmp = _prepare_out_dir(out)
     try:
         summary = _simulate_into(sc, tmp, progress or (lambda stage, f: None))
-        if out.exists():
-            out.rmdir()
-        tmp.rename(out)
+        if out.exists():  # an empty folder the user made (perhaps the current one): fill it
+            for entry in tmp.iterdir():
+                entry.rename(out / entry.name)
+            tmp.rmdir()
+        else:
+            tmp.rename(out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    summary.out_dir = out
+    summary.out_dir = Path(out_dir)
     summary.runtime_s = time.perf_counter() - t_start
     (out / "summary.json").write_text(json.dumps({k: (str(v) if isinstance(v, Path) else v)
                                                   for k, v in summary.__dict__.items()}, indent=2))
