@@ -17,6 +17,7 @@ naming the file and, where there is one, the feature):
   rings, and an open ring usually means a truncated or hand-edited file, so it is not closed
   silently;
 - a ring with fewer than 3 distinct vertices, or coordinates that are not numbers: error;
+- a ring that crosses or touches itself (a bow-tie): error naming the feature and the place;
 - no height: error, unless ``default_height_m`` is given, in which case the default is used and
   one warning lists the features concerned; a height that is present but not a positive length
   (``"height_m": "tall"``, ``-3``): error.
@@ -113,6 +114,32 @@ class Footprint:
     @property
     def area_m2(self) -> float:
         return abs(signed_area(self.xy_m))
+
+
+def ring_crossing(xy: np.ndarray) -> str | None:
+    """Why a footprint's outline is not a simple ring (it crosses or touches itself: a bow-tie,
+    a figure eight), with the place in ``xy``'s own coordinates, or None when it is simple.
+
+    Such a ring has no inside a wall model can be extruded from (its signed area is the
+    difference of its loops), so ray casting against it would be wrong.
+    """
+    import shapely
+
+    xy = np.asarray(xy, float)[:, :2]
+    if len(xy) >= 2 and not np.allclose(xy[0], xy[-1]):
+        xy = np.vstack([xy, xy[:1]])
+    if len(xy) < 5:  # a triangle cannot cross itself
+        return None
+    sv = np.linalg.svd(xy - xy.mean(axis=0), compute_uv=False)
+    if sv[1] <= 1e-9 * max(sv[0], 1e-300):  # all on one line: no area, not a crossing
+        return None
+    ring = shapely.LinearRing(xy)
+    if ring.is_simple:
+        return None
+    reason = shapely.is_valid_reason(shapely.Polygon(ring))
+    m = re.search(r"\[([-0-9.eE+]+) ([-0-9.eE+]+)", reason)
+    where = f" at ({float(m.group(1)):.7g}, {float(m.group(2)):.7g})" if m else ""
+    return f"outline crosses itself{where}: not a simple polygon"
 
 
 def signed_area(xy: np.ndarray) -> float:
@@ -244,6 +271,9 @@ def read_geojson(path: str | Path, frame: EnuFrame | None = None,
             else:
                 ecef = geodetic_to_ecef(np.deg2rad(ring[:-1, 1]), np.deg2rad(ring[:-1, 0]), 0.0)
                 xy = frame.to_enu(ecef)[:, :2]
+            crossing = ring_crossing(ring[:, :2])  # in the file's own coordinates
+            if crossing:
+                raise InputFileError(p, f"feature {ident}: {crossing}")
             try:
                 out.append(Footprint(xy, base, base + height, ident if j == 0 else f"{ident}.{j}",
                                      str(props.get("kind", "building"))))

@@ -11,7 +11,8 @@ order OSM mappers use them: ``height`` / ``building:height`` (metres by default;
 for the next source. How many heights came from each source is returned, since most OSM
 buildings carry no height at all.
 
-Buildings that cannot be assembled are listed in ``OsmBuildings.skipped`` with the reason:
+Buildings that cannot be assembled, or whose outline crosses itself, are listed in
+``OsmBuildings.skipped`` with the reason:
 most often, in an extract cut out of a bigger file, ways crossing the cut whose nodes outside
 it are missing (libosmium cannot close their ring).
 """
@@ -25,7 +26,7 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..frames import EnuFrame, ecef_to_geodetic, geodetic_to_ecef
-from .footprints import LEVEL_HEIGHT_M, Footprint, parse_length_m
+from .footprints import LEVEL_HEIGHT_M, Footprint, parse_length_m, ring_crossing
 
 
 @dataclass
@@ -96,13 +97,21 @@ def read_osm_buildings(path: str | Path, frame: EnuFrame, default_height_m: floa
             assembled.add(("way" if obj.from_way() else "relation", obj.orig_id()))
             tags = {t.k: t.v for t in obj.tags}
             base, top, src = building_height_m(tags, default_height_m)
-            for j, ring in enumerate(obj.outer_rings()):
+            rings = list(obj.outer_rings())
+            if not rings:  # libosmium keeps an area it could not build, with no ring
+                out.skipped.append(f"area {obj.id} (osm{obj.orig_id()}): no valid outer ring "
+                                   "(the outline crosses itself, or is broken)")
+            for j, ring in enumerate(rings):
                 ll = np.array([(n.lat, n.lon) for n in ring], float)
                 if len(ll) < 4:
                     out.skipped.append(f"area {obj.id}: ring with {len(ll)} nodes")
                     continue
                 ecef = geodetic_to_ecef(np.deg2rad(ll[:, 0]), np.deg2rad(ll[:, 1]), np.zeros(len(ll)))
                 xy = frame.to_enu(ecef)[:, :2]
+                crossing = ring_crossing(ll[:, ::-1])  # lon, lat
+                if crossing:
+                    out.skipped.append(f"area {obj.id}: {crossing}")
+                    continue
                 try:
                     fp = Footprint(xy, z0 + base, z0 + top, ident=f"osm{obj.orig_id()}"
                                    + (f"_{j}" if j else ""), kind=tags.get("building", "building"))

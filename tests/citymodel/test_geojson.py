@@ -217,3 +217,18 @@ def test_height_that_is_not_a_positive_length(tmp_path, props, key):
 def test_bad_base(tmp_path):
     p = _write(tmp_path, [_feature(props={"height_m": 10, "base_m": "ground"}, ident="bb")])
     _raises(p, "base_m 'ground' is not a number", "bb")
+
+
+@pytest.mark.parametrize("ring", [
+    [[0, 0], [10, 10], [10, 0], [0, 10], [0, 0]],  # bow-tie
+    [[0, 0], [20, 0], [20, 10], [10, 10], [10, -5], [5, -5], [5, 10], [0, 10], [0, 0]],  # crossing loop
+])
+def test_self_intersecting_footprint_is_an_error_naming_the_building(tmp_path, ring):
+    p = _write(tmp_path, [_feature(), _feature([ring], ident="bowtie")])
+    msg = _raises(p, "outline crosses itself at", "bowtie")
+    assert "b1" not in msg
+    # the same outline in WGS-84: the place is given in the file's lon/lat
+    lonlat = [[114.17 + 1e-4 * x, 22.30 + 1e-4 * y] for x, y in ring]
+    q = _write(tmp_path, [_feature([lonlat], ident="bowtie")], local=False, name="ll.geojson")
+    frame = EnuFrame.at_geodetic(np.deg2rad(22.30), np.deg2rad(114.17), 0.0)
+    assert "at (114.17" in _raises(q, "crosses itself", "bowtie", frame=frame)

@@ -308,3 +308,20 @@ def test_missing_file(tmp_path):
     with pytest.raises(InputFileError, match="not found") as ei:
         read_osm_buildings(tmp_path / "nope.osm.pbf", _frame())
     assert "nope.osm.pbf" in str(ei.value)
+
+
+def test_a_self_intersecting_building_is_skipped_by_name(tmp_path):
+    """libosmium keeps a bow-tie way as an area without rings: it is listed, not lost silently."""
+    nodes = {1: (60.1700, 24.9400), 2: (60.1702, 24.9404), 3: (60.1700, 24.9404), 4: (60.1702, 24.9400),
+             5: (60.1710, 24.9400), 6: (60.1710, 24.9404), 7: (60.1712, 24.9404), 8: (60.1712, 24.9400)}
+    xml = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6" generator="test">']
+    xml += [f' <node id="{k}" lat="{a}" lon="{b}" version="1"/>' for k, (a, b) in nodes.items()]
+    for wid, refs in ((10, [1, 2, 3, 4, 1]), (11, [5, 6, 7, 8, 5])):
+        xml.append(f' <way id="{wid}" version="1">' + "".join(f'<nd ref="{r}"/>' for r in refs)
+                   + '<tag k="building" v="yes"/></way>')
+    p = tmp_path / "bowtie.osm"
+    p.write_text("\n".join(xml + ["</osm>"]) + "\n")
+    frame = EnuFrame.at_geodetic(np.deg2rad(60.17), np.deg2rad(24.94), 20.0)
+    b = read_osm_buildings(p, frame)
+    assert [f.ident for f in b.footprints] == ["osm11"]
+    assert any("osm10" in s and "crosses itself" in s for s in b.skipped), b.skipped
