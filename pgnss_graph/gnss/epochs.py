@@ -30,7 +30,7 @@ from .constants import C_M_S, F_L1_HZ
 from .observables import CodeObservables
 from .rinex.nav import NavData
 from .spp import SnapshotSolution
-from .time import gps_seconds
+from .time import SECONDS_PER_WEEK
 from .weighting import herrera_variance_factor
 
 
@@ -130,46 +130,59 @@ class EpochGrid:
 
     A tag within ``min(10 ms, 5 % of the interval)`` of the grid (a receiver that tags with its
     clock offset, ``x.997``; float noise such as ``x.3999998``) is snapped to it; a tag further
-    off (irregular spacing, a clock that is not steered to the grid) keeps its own time, so two
-    epochs never share a time and the offset taken off the pseudoranges stays a clock offset,
-    never a fraction of the interval. Tags must increase: a repeated or earlier tag is an error.
+    off (irregular spacing) is snapped to the millisecond within 50 us (its float noise), else
+    keeps its own time. So two epochs never share a time and the offset taken off the
+    pseudoranges stays a clock offset, never a fraction of the interval. Tags must increase: a
+    repeated or earlier tag is an error.
 
-    ``nominal(tag)`` takes one epoch at a time (a live stream); ``map(tags)`` a whole file, with
-    identical results.
+    The offset is computed from the week and time of week, not from continuous GPS seconds: at
+    1.4e9 s a float64 resolves only 0.24 us, which is 72 m of pseudorange.
+
+    ``nominal(week, tow)`` takes one epoch at a time (a live stream); ``map(weeks, tows)`` a
+    whole file, with identical results.
     """
 
     def __init__(self, header_interval_s: float | None = None, n_steps: int = 10) -> None:
         self.header = header_interval_s
         self.n_steps = n_steps
+        self._week0: int | None = None
         self._tags: list[float] = []
         self._last_tag: float | None = None
         self._last_nominal: float | None = None
 
-    def nominal(self, tag_s: float) -> float:
-        tag = float(tag_s)
+    def nominal(self, week: int, tow_s: float) -> tuple[float, float]:
+        """(nominal continuous GPS seconds, offset tag - nominal in seconds) of one epoch."""
+        if self._week0 is None:
+            self._week0 = int(week)
+        tag = (int(week) - self._week0) * SECONDS_PER_WEEK + float(tow_s)  # precise to ~1e-10 s
         if self._last_tag is not None and not tag > self._last_tag:
-            raise ValueError(f"epoch tag {tag:.7f} s does not come after the previous one "
-                             f"({self._last_tag:.7f} s): repeated or out-of-order epoch")
+            raise ValueError(f"epoch at week {int(week)} tow {float(tow_s):.7f} s does not come after the "
+                             f"previous one: repeated or out-of-order epoch")
         if len(self._tags) <= self.n_steps:
             self._tags.append(tag)
         interval = float(causal_intervals_s(np.array(self._tags), self.header, self.n_steps)[-1])
-        snapped = float(np.round(tag / interval) * interval)
-        nominal = snapped if abs(tag - snapped) <= min(0.01, 0.05 * interval) else tag
-        if self._last_nominal is not None and nominal <= self._last_nominal:
-            nominal = tag  # the snapped time would not advance: keep the tag's own
+        nominal = tag
+        for grid in (interval, 1e-3):  # the epoch grid, else the millisecond (float noise)
+            snapped = float(np.round(tag / grid) * grid)
+            if abs(tag - snapped) <= min(0.01, 0.05 * grid) and (
+                    self._last_nominal is None or snapped > self._last_nominal):
+                nominal = snapped
+                break
         self._last_tag, self._last_nominal = tag, nominal
-        return nominal
+        return self._week0 * SECONDS_PER_WEEK + nominal, tag - nominal
 
-    def map(self, tags_s: np.ndarray) -> np.ndarray:
-        """(n,) nominal times of consecutive tags (s)."""
-        return np.array([self.nominal(t) for t in np.asarray(tags_s, float)], float)
+    def map(self, weeks: np.ndarray, tows_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) nominal times (continuous GPS s) and (n,) offsets (s) of consecutive epochs."""
+        out = [self.nominal(w, t) for w, t in zip(np.asarray(weeks), np.asarray(tows_s, float))]
+        return np.array([o[0] for o in out], float), np.array([o[1] for o in out], float)
 
 
 def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None,
                  elev_mask_deg: float = 15.0, cn0_mask_dbhz: float = 0.0, sigma0_m: float = 3.0,
                  doppler_sigma_m_s: float = 0.15, base_corr_m: np.ndarray | None = None,
                  base_var_m2: np.ndarray | None = None, interval_s: float | None = None,
-                 x0_ecef_m: np.ndarray | None = None, nominal_s: np.ndarray | None = None,
+                 x0_ecef_m: np.ndarray | None = None,
+                 nominal_s: tuple[np.ndarray, np.ndarray] | None = None,
                  first_index: int = 0, first_record: int = 0) -> list[GnssEpoch]:
     """One :class:`GnssEpoch` per receiver epoch (epochs without usable satellites are kept, empty).
 
@@ -178,18 +191,16 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
     the epoch's snapshot fix, the last earlier one, or ``x0_ecef_m`` before the first fix.
     ``base_corr_m``/``base_var_m2`` are per-rover-record base corrections (NaN: none) from
     :func:`pgnss_graph.gnss.dgnss.record_corrections`. A live stream builds one epoch at a time
-    (``navigation.sources.GnssEventBuilder``): it passes the epoch's nominal time in ``nominal_s``, its
+    (``navigation.sources.GnssEventBuilder``): it passes the epoch's (nominal time, offset) in ``nominal_s``, its
     last fix as ``x0_ecef_m``, and the numbers of the epochs and records before it.
     """
-    tags = gps_seconds(co.epoch_week, co.epoch_tow_s)
     if nominal_s is not None:
-        nominal = np.asarray(nominal_s, float)
+        nominal, offset_s = (np.asarray(a, float) for a in nominal_s)
     else:
         try:
-            nominal = EpochGrid(interval_s).map(tags)
+            nominal, offset_s = EpochGrid(interval_s).map(co.epoch_week, co.epoch_tow_s)
         except ValueError as exc:
             raise InputFileError(co.source or "observations", str(exc)) from None
-    offset_s = tags - nominal
     alpha, beta = DEFAULT_KLOBUCHAR_ALPHA, DEFAULT_KLOBUCHAR_BETA
     if nav is not None and nav.iono:
         alpha, beta = nav.iono.get("GPS", next(iter(nav.iono.values())))

@@ -114,13 +114,12 @@ class GnssEventBuilder:
     def event(self, rover_epoch: Observations) -> GnssEvent:
         """The event of one rover epoch (one epoch of ``Observations``)."""
         from ..errors import InputFileError
-        from ..gnss.time import gps_seconds
 
         g = self.g
         rc = code_observables(rover_epoch, self.nav, self.systems)
-        t = float(gps_seconds(rc.epoch_week, rc.epoch_tow_s)[0])
         try:
-            nominal = np.array([self._grid.nominal(t)])
+            t_s, off_s = self._grid.nominal(int(rc.epoch_week[0]), float(rc.epoch_tow_s[0]))
+            nominal = (np.array([t_s]), np.array([off_s]))
         except ValueError as exc:
             raise InputFileError(rc.source or "rover stream", str(exc)) from None
         wls = solve_snapshot(rc, self.spp, self.nav, x0_ecef_m=self.x0, method="wls")

@@ -98,31 +98,36 @@ def test_causal_intervals_distrust_a_header_the_tags_contradict():
     ([0.997, 1.997, 2.998, 3.997, 5.001], [0.997, 2.0, 3.0, 4.0, 5.0]),
     # 5 Hz float noise, a missing epoch: on the 0.2 s grid
     ([10.0, 10.2, 10.3999998, 10.6000001, 11.0, 11.2], [10.0, 10.2, 10.4, 10.6, 11.0, 11.2]),
-    # irregular spacing far off the grid: each tag keeps its time (no two epochs share one)
-    ([20.0, 20.2, 20.4, 20.55, 20.6, 20.8, 20.93], [20.0, 20.2, 20.4, 20.55, 20.6, 20.8, 20.93]),
+    # irregular spacing far off the grid: on the millisecond (no two epochs share a time)
+    ([20.0, 20.2, 20.4, 20.5500002, 20.6, 20.8, 20.93], [20.0, 20.2, 20.4, 20.55, 20.6, 20.8, 20.93]),
+    # ... and off the millisecond too: the tag's own time
+    ([30.0, 30.2, 30.4, 30.4512345, 30.6], [30.0, 30.2, 30.4, 30.4512345, 30.6]),
 ])
 def test_epoch_grid_snaps_only_clock_offsets(tags, expected):
     from pgnss_graph.gnss.epochs import EpochGrid
 
-    out = EpochGrid().map(np.array(tags))
-    assert out == pytest.approx(expected, abs=1e-9)
+    week = 2300
+    out, off = EpochGrid().map(np.full(len(tags), week), np.array(tags))
+    assert out - week * 604800.0 == pytest.approx(expected, abs=1e-6)
+    assert off == pytest.approx(np.array(tags) - np.array(expected), abs=1e-12)  # from the TOW: exact
     assert np.all(np.diff(out) > 0)
     # causal: one tag at a time gives the same times
     g = EpochGrid()
-    assert [g.nominal(t) for t in tags] == pytest.approx(list(out), abs=0)
+    assert [g.nominal(week, t)[0] for t in tags] == pytest.approx(list(out), abs=0)
 
 
 def test_epoch_grid_with_a_wrong_header_interval_keeps_5hz_epochs_apart():
     from pgnss_graph.gnss.epochs import EpochGrid
 
     tags = 300.0 + 0.2 * np.arange(20) + np.tile([0.0, -2e-7, 1e-7, 0.0], 5)
-    out = EpochGrid(header_interval_s=1.0).map(tags)
+    out, off = EpochGrid(header_interval_s=1.0).map(np.full(20, 2300), tags)
     assert np.all(np.diff(out) > 0.1)
-    assert np.max(np.abs(out - tags)) < 1e-6
+    # the float tags are snapped; the offsets are the float noise itself, to 1e-12 s
+    assert off == pytest.approx(np.tile([0.0, -2e-7, 1e-7, 0.0], 5), abs=1e-12)
 
 
 def test_epoch_grid_rejects_repeated_tags():
     from pgnss_graph.gnss.epochs import EpochGrid
 
     with pytest.raises(ValueError, match="repeated or out-of-order"):
-        EpochGrid().map(np.array([1.0, 2.0, 2.0]))
+        EpochGrid().map(np.full(3, 2300), np.array([1.0, 2.0, 2.0]))
