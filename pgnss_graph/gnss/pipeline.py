@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import NavigationCoverageError, PgnssError
 from .dgnss import dgnss
+from .ephemeris import UNHEALTHY, _healthy
 from .observables import CodeObservables, code_observables, missing_ephemeris_summary
 from .rinex import NavData, Observations, read_navs, read_obs
 from .spp import Method, SnapshotSolution, SppConfig, solve_snapshot
@@ -77,6 +78,14 @@ def check_nav_coverage(obs: Observations, nav: NavData, co: CodeObservables) -> 
     if span is None:
         raise NavigationCoverageError(f"{files}: no GPS/Galileo/BeiDou/QZSS ephemeris in the "
                                       "navigation file(s)")
+    if not np.any(co.usable) and np.any(co.status == UNHEALTHY):
+        eph = nav.eph
+        used = np.isin(eph.system, np.unique(co.system[co.status == UNHEALTHY]))
+        n_bad = int(np.sum(~_healthy(eph)[used]))
+        if n_bad == int(np.sum(used)):
+            raise NavigationCoverageError(
+                f"{files}: all {n_bad} ephemerides of the observed satellites are flagged unhealthy "
+                "(SV health not 0): no observation can be used")
     if not np.any(co.usable):
         raise NavigationCoverageError(
             f"{files}: ephemerides span GPS seconds {span[0]:.0f}-{span[1]:.0f} (toe) but "
