@@ -198,7 +198,8 @@ class NavigatorOptions(_Model):
     ``max_search_m``: the city-model search radius when no match was accepted for ``lost_after``
     epochs (2.5 sigma of the prediction between the two); ``ahrs_attitude``: the IMU message's
     orientation as the attitude walls are placed with; ``covariance``: the zero-delay output
-    carries the antenna covariance (an iSAM2 marginal, about 1 ms).
+    carries the antenna covariance (an iSAM2 marginal, about 1 ms); ``bridge_gaps``: through a
+    GNSS outage, a predicted state every GNSS interval (status ``predicted``).
     """
 
     init_sigma_h_m: float = Field(20.0, gt=0)
@@ -207,6 +208,7 @@ class NavigatorOptions(_Model):
     lost_after: int = Field(5, ge=1)
     ahrs_attitude: bool = True
     covariance: bool = True
+    bridge_gaps: bool = True
 
 
 class RunConfig(_Model):

@@ -122,6 +122,8 @@ class FixedLagEstimator:
                 guess.pose = pose_guess
             graph.push_back(b.motion_factors(k - 1, k, dt, self._last_t))
             values.insert(b.motion_values(k - 1))
+            if self._clock_chain and self._clock_chain[0][1] <= ep.t_s - self.s.lag_s:
+                self._clock_chain = self._clock_chain[-1:]  # its first state leaves the window now
             if jump:
                 graph.push_back(b.clock_anchor_factors(k, guess))
                 self._clock_chain = []
@@ -137,6 +139,12 @@ class FixedLagEstimator:
         if extra is not None:
             graph.push_back(extra)
         stamps = {key: ep.t_s for key in values.keys()}
+        if k > 0 and self._last_t <= ep.t_s - self.s.lag_s:
+            # an interval longer than the window (an outage not bridged by predicted states): the
+            # previous state must stay until this one joins it, or iSAM2 drops the keys the new
+            # motion and Doppler factors need
+            for key in self._state_keys(k - 1):
+                stamps[key] = ep.t_s
         try:
             self.smoother.update(graph, values, stamps)
             for _ in range(self.s.isam2_iterations - 1):
@@ -176,6 +184,10 @@ class FixedLagEstimator:
         self._last_t = ep.t_s
         self.history.append(out)
         return out
+
+    def _state_keys(self, k: int) -> list[int]:
+        keys = [K.X(k), K.V(k), K.B(k)] + [K.C(s, k) for s in self.builder.systems]
+        return keys
 
     def trajectory(self, frame: EnuFrame, lever_arm_m: np.ndarray, method: str = "fgo_fixed_lag",
                    smoothed: bool = True) -> Trajectory:

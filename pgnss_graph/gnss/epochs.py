@@ -84,6 +84,17 @@ class GnssEpoch:
     def n(self) -> int:
         return int(self.sat.size)
 
+    @classmethod
+    def empty(cls, t_s: float, index: int = -1) -> "GnssEpoch":
+        """An epoch without measurements at ``t_s``: a state the estimators predict through an
+        outage (motion model, odometry, IMU), reported as 'predicted'."""
+        z, z3 = np.zeros(0), np.zeros((0, 3))
+        return cls(index=index, t_s=float(t_s), sat=np.zeros(0, "<U3"), system=np.zeros(0, "<U1"), pr_m=z,
+                   pr_sigma_m=z, sat_pos_ecef_m=z3, sat_vel_ecef_m_s=z3, sat_clk_s=z, sat_clk_drift_s_s=z,
+                   rate_m_s=z, rate_sigma_m_s=z, wavelength_m=z, el_rad=z, az_rad=z, cn0_dbhz=z,
+                   spp_ecef_m=np.full(3, np.nan), spp_clock_s={}, correction_m=z,
+                   rec_index=np.zeros(0, int))
+
 
 def nominal_interval_s(tags_s: np.ndarray) -> float:
     """The observation interval: the median tag step rounded to 1 ms (0.2 s for x.3999998 tags)."""

@@ -142,6 +142,9 @@ class OfflineBatch:
         est.info["n_priors"] = int(sum(pm.ok for pm in self.priors.values()))
         est.info["looks_ahead"] = True
         est.n_sat = np.array([e.n for e in epochs], int)
+        # states the navigator predicted through an outage have no measurement: the batch
+        # interpolates them between both ends of the gap
+        est.status = np.where(est.n_sat > 0, "fix", "predicted").astype(object)
         return est
 
 

@@ -42,6 +42,7 @@ from .lidar import LidarEpoch
 from .matching import CityModelMatcher, PriorMatch, freed_match
 from .nlos import EpochDecisions, NlosDecider
 from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
+from .outages import OutageBridge
 from .settings import NavigatorSettings
 
 
@@ -147,22 +148,40 @@ class Navigator:
         self.keep_records = True
         self._order = OrderChecker()
         self.front_end_s: list[float] = []
+        self.outages = OutageBridge(settings.bridge_gaps)
 
     # -- events ---------------------------------------------------------------------------------
     def push(self, ev: Event) -> list[NavEstimate]:
         """Consume one event; after a GNSS epoch, returns its zero-delay estimate followed by
-        the lag-smoothed estimates of the states that left the window (else an empty list)."""
+        the lag-smoothed estimates of the states that left the window (else an empty list).
+        Through a GNSS outage, any event also returns the predicted states it bridges
+        (:meth:`bridge`)."""
         self._order(ev)
         if isinstance(ev, ImuEvent):
-            self.imu.append(ev.samples)
-            return []
+            self.imu.append(ev.samples)  # the motion up to a predicted state uses samples up to it only
+            return self.bridge(ev.t_s)
         if isinstance(ev, LidarEvent):
+            out = self.bridge(ev.t_s)  # before the frame: a predicted state never sees a later scan
             if self.lidar is not None:
                 self.lidar.on_frame(ev)
-            return []
+            return out
         if isinstance(ev, GnssEvent):
-            return self._on_gnss(ev)
+            out = self.bridge(ev.t_s)
+            return out + self._on_gnss(ev)
         raise PgnssError(f"unknown event {type(ev).__name__}")
+
+    def bridge(self, t_s: float) -> list[NavEstimate]:
+        """Predicted states through a GNSS outage (:mod:`~pgnss_graph.navigation.outages`): one
+        per GNSS interval once the data's clock ``t_s`` ran 1.5 intervals past the last state,
+        each from the motion model and whatever else the navigator has up to its time (LiDAR
+        odometry, city-model matches, the IMU), with status 'predicted' and a covariance that
+        grows. A live system calls this on a timer when no other event comes."""
+        out: list[NavEstimate] = []
+        if self.estimator.last is None:
+            return out
+        while (t_p := self.outages.due(self._t_last, t_s)) is not None:
+            out += self._on_gnss(GnssEvent(t_p, GnssEpoch.empty(t_p)), predicted=True)
+        return out
 
     def run(self, events, progress=None, n_expected: int | None = None) -> "Navigator":
         """Push every event of an iterable (a replay); ``progress(fraction)`` per GNSS epoch."""
@@ -187,13 +206,15 @@ class Navigator:
         return out
 
     # -- one GNSS epoch -------------------------------------------------------------------------
-    def _on_gnss(self, ev: GnssEvent) -> list[NavEstimate]:
+    def _on_gnss(self, ev: GnssEvent, predicted: bool = False) -> list[NavEstimate]:
         t_start = time.perf_counter()
         self.k += 1
         k = self.k
         ep = ev.epoch
         est = self.estimator
         started = est.last is not None
+        if not predicted:
+            self.outages.on_epoch(ep.t_s)
         if not started and not np.isfinite(ep.spp_ecef_m).all():
             out = NavEstimate(k, ep.t_s, "unavailable", latency_s=time.perf_counter() - t_start)
             self.history.append(out)

@@ -23,6 +23,7 @@ from ..errors import PgnssError
 from ..estimators.ukf import Ukf, UkfSettings, earth_rate_enu
 from ..estimators.ukf.filter import UpdateInfo, chunks, initial_filter, receiver_clocks
 from ..factors.geometry import ecef_T_enu
+from ..gnss.epochs import GnssEpoch
 from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
@@ -30,6 +31,7 @@ from .matching import CityModelMatcher, freed_match
 from .navigator import EpochRecord, NavEstimate
 from .nlos import NlosDecider
 from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
+from .outages import OutageBridge
 from .settings import NavigatorSettings
 
 
@@ -85,21 +87,37 @@ class UkfNavigator:
         self.records: list[EpochRecord] = []
         self.keep_records = True
         self._order = OrderChecker()
+        self.outages = OutageBridge(front.bridge_gaps)
 
     def push(self, ev: Event) -> list[NavEstimate]:
+        """Consume one event: the graph navigator's contract (predicted states through outages)."""
         self._order(ev)
         if isinstance(ev, ImuEvent):
             self.imu.append(ev.samples)
-            return []
+            return self.bridge(ev.t_s)
         if isinstance(ev, LidarEvent):
+            out = self.bridge(ev.t_s)
             if self.lidar is not None:
                 self.lidar.on_frame(ev)
-            return []
+            return out
         if isinstance(ev, GnssEvent):
-            out = self._on_gnss(ev)
-            self.history.append(out)
-            return [out]
+            out = self.bridge(ev.t_s)
+            self.outages.on_epoch(ev.t_s)
+            est = self._on_gnss(ev)
+            self.history.append(est)
+            return out + [est]
         raise PgnssError(f"unknown event {type(ev).__name__}")
+
+    def bridge(self, t_s: float) -> list[NavEstimate]:
+        """Predicted epochs through a GNSS outage (:mod:`~pgnss_graph.navigation.outages`)."""
+        out: list[NavEstimate] = []
+        if self.ukf is None:
+            return out
+        while (t_p := self.outages.due(self._t_last, t_s)) is not None:
+            est = self._on_gnss(GnssEvent(t_p, GnssEpoch.empty(t_p)))
+            self.history.append(est)
+            out.append(est)
+        return out
 
     def run(self, events, progress=None, n_expected: int | None = None) -> "UkfNavigator":
         n = 0
