@@ -80,6 +80,10 @@ def spp(
         check_writable_file(pos, "--pos")
         if pos.absolute() == out.absolute():
             raise PgnssError(f"--pos {pos}: is the --out file too; give the .pos another name")
+    truth_traj = None
+    if truth:  # read before anything is computed or written
+        from .evaluation.trajectory_io import read_trajectory
+        truth_traj = read_trajectory(truth, truth=True)
     run = snapshot_from_files(obs, nav, method=m, systems=parse_systems(systems),
                               elev_mask_deg=elev_mask, base_obs_path=base, base_pos_ecef_m=bpos)
     sol = run.solution
@@ -102,12 +106,12 @@ def spp(
         for r, c in sorted(reasons.items(), key=lambda kv: -kv[1]):
             typer.echo(f"  unavailable: {c} x {r}")
     typer.echo("wrote " + ", ".join(written))
-    if truth:
+    if truth_traj is not None:
         from .evaluation.metrics import evaluate
         from .evaluation.report_text import stats_table
-        from .evaluation.trajectory_io import Trajectory, read_trajectory
+        from .trajectory import Trajectory
         est = Trajectory(sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m, sol.available)
-        typer.echo(stats_table({m: evaluate(est, read_trajectory(truth, truth=True))}))
+        typer.echo(stats_table({m: evaluate(est, truth_traj)}))
 
 
 @app.command("eval")

@@ -21,7 +21,7 @@ from ..errors import PgnssError, SolverError
 from ..evaluation.metrics import ErrorStats
 from ..io.solution_files import atomic_write
 from .dataset import Dataset, Progress, load_dataset
-from .outputs import RunOutputs, prepare_run_folder
+from .outputs import RunOutputs, check_run_folder, prepare_run_folder
 from .stages import FUSION, NEEDS_WLS, SNAPSHOT, Stages
 
 log = logging.getLogger("pgnss_graph.run")
@@ -59,11 +59,13 @@ class RunPipeline:
 
     def run(self) -> RunResult:
         cfg = self.cfg
-        prepare_run_folder(self.out)  # before any data is read or simulated
+        check_run_folder(self.out)  # before any data is read or simulated
+        self.progress("reading data", 0.0)
+        data = load_dataset(cfg, self.progress)
+        prepare_run_folder(self.out)  # bad data leave no run folder (nor clear a previous one)
         with atomic_write(self.out / "config.yaml") as f:
             f.write(yaml.safe_dump(cfg.resolved(), sort_keys=False))
-        self.progress("reading data", 0.0)
-        st = Stages(cfg, load_dataset(cfg, self.progress), self.progress)
+        st = Stages(cfg, data, self.progress)
         want = set(cfg.methods)
         for m in SNAPSHOT:
             if m in want:
