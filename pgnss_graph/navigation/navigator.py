@@ -172,7 +172,7 @@ class Navigator:
 
     def bridge(self, t_s: float) -> list[NavEstimate]:
         """Predicted states through a GNSS outage (:mod:`~pgnss_graph.navigation.outages`): one
-        per GNSS interval once the data's clock ``t_s`` ran 1.5 intervals past the last state,
+        per GNSS interval once the data's clock ``t_s`` ran two intervals past the last state,
         each from the motion model and whatever else the navigator has up to its time (LiDAR
         odometry, city-model matches, the IMU), with status 'predicted' and a covariance that
         grows. A live system calls this on a timer when no other event comes."""

@@ -3,8 +3,9 @@
 Tunnels, underpasses, receiver resets and blackouts leave the event stream without GNSS epochs
 for seconds to minutes. A navigator must still say where it is, at the rate it usually does:
 :class:`OutageBridge` learns the GNSS interval from the first epoch steps (causally) and, once
-the data's clock (any event: a LiDAR frame, IMU samples, the next GNSS epoch) runs 1.5
-intervals past the last state, names the time of the next predicted state. The navigator then
+the data's clock (any event: a LiDAR frame, IMU samples, the next GNSS epoch) runs two
+intervals past the last state (an epoch skipped; irregular 5 Hz spacing reaches 1.5), names the
+time of the next predicted state, one interval after the last. The navigator then
 processes an empty epoch (:meth:`~pgnss_graph.gnss.epochs.GnssEpoch.empty`) at that time:
 motion model, odometry, city-model matches and IMU as far as it has them, status 'predicted'.
 """
@@ -46,7 +47,7 @@ class OutageBridge:
         iv = self.interval_s
         if not self.enabled or iv is None or t_last_s is None:
             return None
-        return t_last_s + iv if t_now_s >= t_last_s + 1.5 * iv - 1e-9 else None
+        return t_last_s + iv if t_now_s >= t_last_s + 2.0 * iv - 1e-9 else None
 
 
 __all__ = ["OutageBridge"]

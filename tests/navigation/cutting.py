@@ -101,3 +101,24 @@ def cut_bag(src: Path, dst: Path, t_cut_s: float) -> int:
 
 def copy(src: Path, dst: Path) -> None:
     shutil.copyfile(src, dst)
+
+
+def keep_rinex_obs_epochs(src: Path, dst: Path, keep) -> tuple[int, int]:
+    """Copy the header and the epochs whose GPS time t satisfies ``keep(t)`` (an outage, a
+    slice of a long file); returns (kept, dropped)."""
+    lines = Path(src).read_text().splitlines(keepends=True)
+    out, kept, dropped, on = [], 0, 0, True
+    in_header = True
+    for ln in lines:
+        if in_header:
+            out.append(ln)
+            in_header = "END OF HEADER" not in ln
+            continue
+        if ln.startswith(">"):
+            on = bool(keep(_gps_s(*ln[1:].split()[:6])))
+            kept += on
+            dropped += not on
+        if on:
+            out.append(ln)
+    Path(dst).write_text("".join(out))
+    return kept, dropped
