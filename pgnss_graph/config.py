@@ -7,6 +7,7 @@ are resolved against the file's folder. ``RunConfig.resolved()`` is what the run
 
 from __future__ import annotations
 
+from datetime import datetime, timezone
 from enum import Enum
 from pathlib import Path
 from typing import Optional
@@ -72,12 +73,23 @@ class Dataset(_Model):
     lever_arm_m: LeverArm = (0.0, 0.0, 0.0)
     lidar: Optional[Path] = Field(None, description="ROS1/ROS2 bag, KITTI .bin folder or PCD files")
     lidar_rate_hz: float = Field(10.0, gt=0, description="frame rate of files without time stamps")
+    lidar_times: Optional[Path] = Field(None, description="KITTI/PCD folders: a file of frame stamps, one "
+                                        "per line (UTC Unix seconds, or seconds from lidar_start_utc)")
+    lidar_start_utc: Optional[datetime] = Field(None, description="KITTI/PCD folders: UTC time of the "
+                                                "first frame (ISO 8601, e.g. 2021-05-17T02:31:00.5Z)")
     T_body_lidar: Optional[Extrinsic] = None
     T_body_imu: Optional[Extrinsic] = Field(None, description="IMU pose in the body (default: aligned)")
     city_model: Optional[Path] = Field(None, description="GeoJSON footprints or an OSM extract (.osm.pbf)")
     city_default_height_m: float = Field(10.0, gt=0, description="OSM buildings without a height")
     enu_origin: Optional[tuple[float, float, float]] = Field(
         None, description="lat_deg, lon_deg, h_m of the local frame (default: the rover's approximate position)")
+
+    @field_validator("lidar_start_utc")
+    @classmethod
+    def _utc(cls, v):
+        if v is not None and v.tzinfo is None:
+            v = v.replace(tzinfo=timezone.utc)  # a time without a zone is UTC, as ROS stamps are
+        return v
 
     @field_validator("enu_origin")
     @classmethod

@@ -13,14 +13,36 @@ import numpy as np
 from .pointcloud2 import from_columns
 
 GPS_UNIX_OFFSET_S = 315_964_800  # 1980-01-06 in Unix time
-LEAP_SECONDS = 18
+LEAP_SECONDS = 18  # GPS - UTC since 2017-01-01 (what the simulator writes)
+
+# (UTC Unix time from which it holds, GPS - UTC in seconds): IERS Bulletin C
+_LEAPS = np.array([(362793600, 1), (394329600, 2), (425865600, 3), (489024000, 4), (567993600, 5),
+                   (631152000, 6), (662688000, 7), (709948800, 8), (741484800, 9), (773020800, 10),
+                   (820454400, 11), (867715200, 12), (915148800, 13), (1136073600, 14), (1230768000, 15),
+                   (1341100800, 16), (1435708800, 17), (1483228800, 18)])
 
 
-def gps_to_unix_ns(gps_s: float, leap_s: int = LEAP_SECONDS) -> int:
+def gps_minus_utc_s(unix_s):
+    """GPS - UTC (leap seconds) at UTC Unix time(s): 13 s in 2005, 18 s since 2017 (an int for
+    a scalar, an int array for an array)."""
+    i = np.searchsorted(_LEAPS[:, 0], np.asarray(unix_s, float), side="right") - 1
+    leap = np.where(i >= 0, _LEAPS[np.maximum(i, 0), 1], 0)
+    return int(leap) if np.ndim(leap) == 0 else leap
+
+
+def gps_to_unix_ns(gps_s: float, leap_s: int | None = None) -> int:
+    """UTC Unix nanoseconds of a continuous GPS time (a scalar; leap seconds from the table
+    unless given)."""
+    if leap_s is None:
+        leap_s = gps_minus_utc_s(gps_s + GPS_UNIX_OFFSET_S - LEAP_SECONDS)
+        leap_s = gps_minus_utc_s(gps_s + GPS_UNIX_OFFSET_S - leap_s)
     return int(round((gps_s + GPS_UNIX_OFFSET_S - leap_s) * 1e9))
 
 
-def unix_ns_to_gps(ns: int, leap_s: int = LEAP_SECONDS) -> float:
+def unix_ns_to_gps(ns: int, leap_s: int | None = None) -> float:
+    """Continuous GPS seconds of a UTC Unix time in nanoseconds (ROS stamps)."""
+    if leap_s is None:
+        leap_s = gps_minus_utc_s(ns * 1e-9)
     return ns * 1e-9 - GPS_UNIX_OFFSET_S + leap_s
 
 

@@ -155,11 +155,13 @@ def _concat(parts: list[CodeObservables]) -> CodeObservables:
                            epoch_tow_s=np.concatenate(tows), source=parts[0].source if parts else "")
 
 
-def lidar_events(source: str | Path, topic: str = "/lidar/points", rate_hz: float = 10.0) -> Iterator[LidarEvent]:
-    """LiDAR frames of a bag, KITTI or PCD source as events (stamp: sweep start, GPS seconds)."""
+def lidar_events(source: str | Path, topic: str = "/lidar/points", rate_hz: float = 10.0,
+                 times_file: str | Path | None = None, t0_ns: int = 0) -> Iterator[LidarEvent]:
+    """LiDAR frames of a bag, KITTI or PCD source as events (stamp: sweep start, GPS seconds);
+    files take their stamps from ``times_file`` or ``rate_hz``, from ``t0_ns`` (UTC Unix ns)."""
     from ..datasets.lidar_files import iter_frames
 
-    for i, fr in enumerate(iter_frames(source, topic, rate_hz)):
+    for i, fr in enumerate(iter_frames(source, topic, rate_hz, times_file, t0_ns)):
         yield LidarEvent(unix_ns_to_gps(fr.stamp_ns), fr, i)
 
 

@@ -73,6 +73,8 @@ class Dataset:
     lidar_topic: str = "/lidar/points"
     imu_topic: str | None = "/imu/data"
     lidar_rate_hz: float = 10.0
+    lidar_times: Path | None = None
+    lidar_t0_ns: int = 0
     _imu: object = field(default=None, repr=False)
 
     @property
@@ -108,7 +110,7 @@ class Dataset:
         """LiDAR frames as events (a generator over the source; read on demand)."""
         from ..navigation.sources import lidar_events
 
-        return lidar_events(self.lidar_path, self.lidar_topic, self.lidar_rate_hz)
+        return lidar_events(self.lidar_path, self.lidar_topic, self.lidar_rate_hz, self.lidar_times, self.lidar_t0_ns)
 
 
 def simulated_dataset(scenario_path: Path, progress: Progress) -> Path:
@@ -183,9 +185,46 @@ def load_dataset(cfg: RunConfig, progress: Progress | None = None) -> Dataset:
                         "axes aligned")
             ext = Extrinsic()
         out.T_body_lidar = pose_matrix(ext.rotation_matrix(), np.array(ext.translation_m, float))
+        out.lidar_times = ds.lidar_times
+        if ds.lidar_start_utc is not None:
+            out.lidar_t0_ns = int(round(ds.lidar_start_utc.timestamp() * 1e6)) * 1000
+        _check_lidar_span(out, ds.lidar_start_utc is not None)
     if ds.T_body_imu is not None:
         out.R_body_imu = ds.T_body_imu.rotation_matrix()
     return out
+
+
+def _check_lidar_span(d: Dataset, start_given: bool) -> None:
+    """A LiDAR source must share time with the GNSS: a folder of files needs an absolute time
+    (``lidar_start_utc`` or a times file of UTC stamps), and the frames must overlap the epochs."""
+    from datetime import datetime, timezone
+
+    from ..datasets.lidar_files import frame_span
+    from ..datasets.ros_messages import gps_to_unix_ns
+    from ..gnss.time import gps_seconds
+
+    first, last, absolute = frame_span(d.lidar_path, d.lidar_rate_hz, d.lidar_times,
+                                       d.lidar_t0_ns if start_given else None)
+    if not absolute:
+        raise InputFileError(d.lidar_path, "the LiDAR files carry no absolute time, so they cannot be "
+                             "lined up with the GNSS: give dataset.lidar_start_utc (the first frame's UTC "
+                             "time; frames every 1/lidar_rate_hz s) or dataset.lidar_times (UTC Unix "
+                             "seconds per frame)")
+    t = gps_seconds(d.rover.epoch_week, d.rover.epoch_tow_s)
+    if t.size == 0:
+        return
+    g0, g1 = gps_to_unix_ns(float(t[0])), gps_to_unix_ns(float(t[-1]))
+    overlap = min(last, g1) - max(first, g0)
+    if overlap <= 0:
+        def iso(ns: int) -> str:
+            return datetime.fromtimestamp(ns / 1e9, timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+
+        raise InputFileError(d.lidar_path, f"LiDAR frames {iso(first)} - {iso(last)} UTC do not overlap the "
+                             f"GNSS epochs {iso(g0)} - {iso(g1)} UTC ({d.rover_path.name}): check "
+                             "dataset.lidar_start_utc / lidar_times")
+    if overlap < 0.5 * (g1 - g0):
+        log.warning("%s: the LiDAR frames cover %.0f %% of the GNSS time span", d.lidar_path,
+                    100.0 * overlap / max(g1 - g0, 1))
 
 
 def _read_truth(spec) -> Trajectory:

@@ -61,8 +61,10 @@ def test_kitti_times_files(tmp_path):
 
 
 @pytest.mark.parametrize("content, match", [
-    ("0.0\n0.1\n", "2 time stamps for 3 scans"),
-    ("0.0\nzero point one\n0.2\n", "not a KITTI times file"),
+    ("0.0\n0.1\n", "2 time stamps for 3 frames"),
+    ("0.0\nzero point one\n0.2\n", "not a times file"),
+    ("0.0\n0.2\n0.1\n", "line 3: stamp 0.1 does not come after 0.2"),
+    ("0.0\nnan\n0.2\n", "line 2: stamp is not a number"),
 ])
 def test_bad_kitti_times_files_are_named(tmp_path, content, match):
     _kitti_folder(tmp_path / "velodyne")
@@ -248,3 +250,36 @@ def test_iter_frames_dispatches_on_the_source(tmp_path):
     with pytest.raises(InputFileError, match="no KITTI .bin or .pcd files and is not a ROS2 bag") as e:
         iter_frames(tmp_path / "nothing")
     assert e.value.path == tmp_path / "nothing"
+
+
+def test_truncated_pcd_is_named_not_padded_with_zeros(tmp_path):
+    """Open3D reads a truncated ASCII PCD as the header's point count, the missing ones (0, 0, 0)."""
+    from tests.conftest import data_path
+
+    src = data_path("urbannav-hk-lidar-frame", "2.pcd")
+    lines = src.read_text().splitlines(keepends=True)
+    cut = tmp_path / "cut.pcd"
+    cut.write_text("".join(lines[: len(lines) // 2]) + lines[len(lines) // 2][:7])  # mid-line too
+    with pytest.raises(InputFileError, match=r"truncated: the header says 64672 points, the data hold \d+") as e:
+        list(iter_pcd(cut))
+    assert e.value.path == cut
+    rec = _records(40, 3)
+    binf = tmp_path / "b.pcd"
+    binf.write_bytes(_pcd_header(len(rec), "binary").encode() + rec.astype("<f4").tobytes()[:-10])
+    with pytest.raises(InputFileError, match="says 40 points of 16 bytes, the data hold 39"):
+        list(iter_pcd(binf))
+    (fr,) = list(iter_pcd(src))  # the whole file still reads
+    assert len(fr.points) == 64672
+
+
+def test_frame_span_says_whether_stamps_are_absolute(tmp_path):
+    from pgnss_graph.datasets.lidar_files import frame_span
+
+    _kitti_folder(tmp_path / "velodyne")
+    assert frame_span(tmp_path / "velodyne", rate_hz=5.0) == (0, 400_000_000, False)
+    assert frame_span(tmp_path / "velodyne", t0_ns=T0_NS) == (T0_NS, T0_NS + 200_000_000, True)
+    (tmp_path / "abs.txt").write_text("1621218660.0\n1621218660.1\n1621218660.2\n")
+    first, last, absolute = frame_span(tmp_path / "velodyne", times_file=tmp_path / "abs.txt")
+    assert absolute and first == 1621218660_000_000_000 and last - first == pytest.approx(2e8, abs=1e3)
+    frames = list(iter_frames(tmp_path / "velodyne", times_file=tmp_path / "abs.txt"))
+    assert [f.stamp_ns for f in frames][0] == first
