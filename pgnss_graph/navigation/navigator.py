@@ -154,7 +154,7 @@ class Navigator:
     def push(self, ev: Event) -> list[NavEstimate]:
         """Consume one event; after a GNSS epoch, returns its zero-delay estimate followed by
         the lag-smoothed estimates of the states that left the window (else an empty list).
-        Through a GNSS outage, any event also returns the predicted states it bridges
+        Through a GNSS outage, any event also returns the predicted state it shows due
         (:meth:`bridge`)."""
         self._order(ev)
         if isinstance(ev, ImuEvent):
@@ -166,20 +166,24 @@ class Navigator:
                 self.lidar.on_frame(ev)
             return out
         if isinstance(ev, GnssEvent):
-            out = self.bridge(ev.t_s)
+            out = self.bridge(ev.t_s, gnss=True)
             return out + self._on_gnss(ev)
         raise PgnssError(f"unknown event {type(ev).__name__}")
 
-    def bridge(self, t_s: float) -> list[NavEstimate]:
-        """Predicted states through a GNSS outage (:mod:`~pgnss_graph.navigation.outages`): one
-        per GNSS interval once the data's clock ``t_s`` ran two intervals past the last state,
-        each from the motion model and whatever else the navigator has up to its time (LiDAR
-        odometry, city-model matches, the IMU), with status 'predicted' and a covariance that
-        grows. A live system calls this on a timer when no other event comes."""
+    def bridge(self, t_s: float, gnss: bool = False) -> list[NavEstimate]:
+        """Predicted states through a GNSS outage (:mod:`~pgnss_graph.navigation.outages`):
+        at ``t_s`` when the data's clock shows a GNSS epoch missing (from the motion model and
+        whatever else the navigator has up to then: LiDAR odometry, city-model matches, the
+        IMU; status 'predicted', a covariance that grows); on the GNSS grid when the next GNSS
+        epoch (``gnss``) is what shows the gap. A live system calls this on a timer when no
+        other event comes."""
         out: list[NavEstimate] = []
         if self.estimator.last is None:
             return out
-        while (t_p := self.outages.due(self._t_last, t_s)) is not None:
+        in_outage = bool(self.history) and self.history[-1].status == "predicted"
+        times = (self.outages.grid(self._t_last, t_s, in_outage) if gnss
+                 else ([t_s] if self.outages.due(self._t_last, t_s, in_outage) else []))
+        for t_p in times:
             out += self._on_gnss(GnssEvent(t_p, GnssEpoch.empty(t_p)), predicted=True)
         return out
 

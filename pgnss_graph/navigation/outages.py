@@ -2,12 +2,16 @@
 
 Tunnels, underpasses, receiver resets and blackouts leave the event stream without GNSS epochs
 for seconds to minutes. A navigator must still say where it is, at the rate it usually does:
-:class:`OutageBridge` learns the GNSS interval from the first epoch steps (causally) and, once
-the data's clock (any event: a LiDAR frame, IMU samples, the next GNSS epoch) runs two
-intervals past the last state (an epoch skipped; irregular 5 Hz spacing reaches 1.5), names the
-time of the next predicted state, one interval after the last. The navigator then
-processes an empty epoch (:meth:`~pgnss_graph.gnss.epochs.GnssEpoch.empty`) at that time:
-motion model, odometry, city-model matches and IMU as far as it has them, status 'predicted'.
+:class:`OutageBridge` learns the GNSS interval from the first epoch steps (causally) and says
+when the data's clock shows an epoch missing: 1.75 intervals after the last state (irregular
+5 Hz spacing reaches 1.5), then every interval while the outage lasts. The navigator then
+processes an empty epoch (:meth:`~pgnss_graph.gnss.epochs.GnssEpoch.empty`): motion model,
+odometry, city-model matches and IMU as far as it has them, status 'predicted'.
+
+The predicted state is placed at the time of the event that showed the epoch missing (a LiDAR
+frame, IMU samples), before that event is used: it rests on data stamped before it only, and
+its LiDAR products are those of the frame just before, as a GNSS epoch's are. When only the
+next GNSS epoch shows the gap (no other sensor), the states are placed on the GNSS grid.
 """
 
 from __future__ import annotations
@@ -41,13 +45,26 @@ class OutageBridge:
         """The GNSS interval learnt so far (s), None before two epochs."""
         return float(np.median(self._steps)) if self._steps else None
 
-    def due(self, t_last_s: float | None, t_now_s: float) -> float | None:
-        """Time of the next predicted state after the last state at ``t_last_s``, when the
-        data's clock ``t_now_s`` calls for one; else None."""
+    def due(self, t_last_s: float | None, t_now_s: float, in_outage: bool) -> bool:
+        """Whether the data's clock ``t_now_s`` shows a GNSS epoch missing after the last state
+        at ``t_last_s`` (``in_outage``: that state was itself predicted)."""
         iv = self.interval_s
         if not self.enabled or iv is None or t_last_s is None:
-            return None
-        return t_last_s + iv if t_now_s >= t_last_s + 2.0 * iv - 1e-9 else None
+            return False
+        return t_now_s >= t_last_s + (1.0 if in_outage else 1.75) * iv - 1e-9
+
+    def grid(self, t_last_s: float, t_epoch_s: float, in_outage: bool) -> list[float]:
+        """Predicted times on the GNSS grid between the last state and a GNSS epoch at
+        ``t_epoch_s`` that comes after a gap (none when it is only late)."""
+        iv = self.interval_s
+        out: list[float] = []
+        if not self.due(t_last_s, t_epoch_s, in_outage):
+            return out
+        t = t_last_s + iv
+        while t <= t_epoch_s - 0.75 * iv + 1e-9:
+            out.append(t)
+            t += iv
+        return out
 
 
 __all__ = ["OutageBridge"]

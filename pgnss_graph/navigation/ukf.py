@@ -101,19 +101,22 @@ class UkfNavigator:
                 self.lidar.on_frame(ev)
             return out
         if isinstance(ev, GnssEvent):
-            out = self.bridge(ev.t_s)
+            out = self.bridge(ev.t_s, gnss=True)
             self.outages.on_epoch(ev.t_s)
             est = self._on_gnss(ev)
             self.history.append(est)
             return out + [est]
         raise PgnssError(f"unknown event {type(ev).__name__}")
 
-    def bridge(self, t_s: float) -> list[NavEstimate]:
-        """Predicted epochs through a GNSS outage (:mod:`~pgnss_graph.navigation.outages`)."""
+    def bridge(self, t_s: float, gnss: bool = False) -> list[NavEstimate]:
+        """Predicted epochs through a GNSS outage (as :meth:`Navigator.bridge`)."""
         out: list[NavEstimate] = []
         if self.ukf is None:
             return out
-        while (t_p := self.outages.due(self._t_last, t_s)) is not None:
+        in_outage = bool(self.history) and self.history[-1].status == "predicted"
+        times = (self.outages.grid(self._t_last, t_s, in_outage) if gnss
+                 else ([t_s] if self.outages.due(self._t_last, t_s, in_outage) else []))
+        for t_p in times:
             est = self._on_gnss(GnssEvent(t_p, GnssEpoch.empty(t_p)))
             self.history.append(est)
             out.append(est)

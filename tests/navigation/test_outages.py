@@ -23,15 +23,19 @@ from tests.conftest import data_path
 from tests.navigation.cutting import _gps_s, keep_rinex_obs_epochs
 
 
-def test_outage_bridge_names_predicted_times_once_the_clock_runs_past():
+def test_outage_bridge_says_when_an_epoch_is_missing():
     b = OutageBridge()
-    assert b.due(100.0, 200.0) is None  # no interval known yet
+    assert not b.due(100.0, 200.0, False)  # no interval known yet
     for t in (100.0, 101.0, 102.0, 103.0):
         b.on_epoch(t)
     assert b.interval_s == 1.0
-    assert b.due(103.0, 104.0) is None and b.due(103.0, 104.9) is None  # a late epoch is not an outage
-    assert b.due(103.0, 105.0) == 104.0
-    assert OutageBridge(enabled=False).due(103.0, 200.0) is None
+    assert not b.due(103.0, 104.0, False) and not b.due(103.0, 104.7, False)  # late is no outage
+    assert b.due(103.0, 104.75, False)
+    assert not b.due(104.75, 105.7, True) and b.due(104.75, 105.75, True)  # then every interval
+    assert not OutageBridge(enabled=False).due(103.0, 200.0, False)
+    # the next GNSS epoch after a gap: the grid between, not a state next to the epoch
+    assert b.grid(103.0, 110.0, False) == [104.0, 105.0, 106.0, 107.0, 108.0, 109.0]
+    assert b.grid(103.0, 104.5, False) == []
     b.on_epoch(150.0)  # the step across an outage does not move the learnt interval
     assert b.interval_s == 1.0
 
@@ -159,14 +163,16 @@ def test_predicted_states_are_causal():
         nav = pg.navigator(ds, "fusion", lidar=lid)
         for e in ev:
             nav.push(e)
-        return nav.history
+        return nav.history, nav.records
 
-    full, cut = run(False), run(True)
+    (full, _), (cut, records) = run(False), run(True)
     pred = [h for h in cut if h.status == "predicted"]
-    assert len(pred) >= 4  # 12, 13, ... 16 s: each emitted once the data's clock passed it by one interval
+    assert len(pred) >= 4  # from 12.75 s, one a second
     by_t = {round(h.t_s, 3): h for h in full}
     for h in cut:
         assert np.linalg.norm(by_t[round(h.t_s, 3)].antenna_ecef_m - h.antenna_ecef_m) <= 1e-3
+    # each predicted state rests on the odometry of the frames before it
+    assert all(r.odometry is not None for r in records if r.epoch.n == 0)
 
 
 @pytest.mark.slow
@@ -179,7 +185,7 @@ def test_fusion_through_a_30s_outage_of_the_built_in_canyon():
     nav = pg.navigator(ds, "fusion", lidar=lid).run(ev)
     for tr in (nav.trajectory(), nav.trajectory(smoothed=True)):
         gap = (tr.t_gps_s >= g0 - 0.5) & (tr.t_gps_s < g1 - 0.5)
-        assert gap.sum() >= 29 and set(tr.status_words()[gap]) == {"predicted"}
+        assert gap.sum() >= 27 and set(tr.status_words()[gap]) == {"predicted"}
         st = evaluate(_sub(tr, gap), ds.truth)
         print(f"{tr.source}: in the 30 s outage mean {st.h_mean_m:.2f} m, max {st.h_max_m:.2f} m")
         assert st.h_mean_m < 3.0 and st.h_max_m < 5.0
