@@ -22,9 +22,11 @@ receiver clock jump 1 ms       common to all pseudoranges: the clock absorbs it 
 city-model building missing    the nearest building to the route: its NLOS is no longer
                                predicted by the model (LiDAR and C/N0 still see it), its walls
                                cannot be matched. Bound: within 0.5 m in the window
-LiDAR extrinsic yaw 2 deg      walls at ~15 m placed 15 m x sin 2 deg = 0.5 m off, odometry
-                               translations turned 2 deg (3.5 % sideways, which each epoch's
-                               GNSS corrects). Bound: whole-drive mean within 0.5 m
+LiDAR extrinsic 2 deg (yaw,    walls at ~15 m placed 15 m x sin 2 deg = 0.5 m off, odometry
+pitch)                         translations turned 2 deg. A yaw error is absorbed by the
+                               body heading, which only the motion observes (positions stay:
+                               measured 1.08 m at 0 and 2 deg, 1.05 m at 10 deg); a pitch error
+                               tilts walls and ground. Bound: whole-drive mean within 0.5 m
 LiDAR dropout 10 s             the odometry across the dropout is not used (no frames), KISS-ICP
                                restarts from a map 10 s old; the GNSS carries the fusion:
                                within 1 m of the fault-free run in and after the window
@@ -180,10 +182,9 @@ def test_fusion_with_a_building_missing_from_the_city_model(canyon):
     fps = ds.footprints
     dist = [float(np.min(np.linalg.norm(f.xy_m[:, None, :] - route[None], axis=2))) for f in fps]
     drop = int(np.argmin(dist))
-    nav = Navigator(pg.navigator_settings(ds, "fusion"), ds.platform(), [f for i, f in enumerate(fps) if i != drop],
-                    None, "fusion_fixed_lag")
     lid = ds.recorded_lidar()
-    nav.lidar = lid
+    nav = Navigator(pg.navigator_settings(ds, "fusion"), ds.platform(), [f for i, f in enumerate(fps) if i != drop],
+                    lid, "fusion_fixed_lag")
     trs = run(nav=nav, lid=lid)
     for tr, tb in zip(trs, base):
         w, w0 = _window(tr, ds.truth, a, b), _window(tb, ds.truth, a, b)
@@ -193,20 +194,22 @@ def test_fusion_with_a_building_missing_from_the_city_model(canyon):
 
 
 @pytest.mark.slow
-def test_fusion_with_a_2deg_wrong_lidar_extrinsic(canyon):
+@pytest.mark.parametrize("axis", ["yaw", "pitch"])
+def test_fusion_with_a_2deg_wrong_lidar_extrinsic(canyon, axis):
     from pgnss_graph.navigation.lidar import RecordedLidar
 
     ds, t0, run, base = canyon
     T = np.array(ds.data.T_body_lidar, float)
     Tw = T.copy()
-    Tw[:3, :3] = gtsam.Rot3.Yaw(np.deg2rad(2.0)).matrix() @ T[:3, :3]
+    turn = gtsam.Rot3.Yaw if axis == "yaw" else gtsam.Rot3.Pitch
+    Tw[:3, :3] = turn(np.deg2rad(2.0)).matrix() @ T[:3, :3]
     lid = RecordedLidar(ds.recorded_lidar().rec, Tw, ds.config.fusion.odometry)
     nav = Navigator(pg.navigator_settings(ds, "fusion"), dataclasses.replace(ds.platform(), T_body_lidar=Tw),
                     ds.footprints, lid, "fusion_fixed_lag")
     trs = run(nav=nav, lid=lid)
     for tr, tb in zip(trs, base):
         w, w0 = evaluate(tr, ds.truth), evaluate(tb, ds.truth)
-        print(f"{tr.source}: extrinsic yaw 2 deg off: {w.h_mean_m:.2f} m (right {w0.h_mean_m:.2f})")
+        print(f"{tr.source}: extrinsic {axis} 2 deg off: {w.h_mean_m:.2f} m (right {w0.h_mean_m:.2f})")
         assert w.h_mean_m <= w0.h_mean_m + 15.0 * np.sin(np.deg2rad(2.0))
 
 
