@@ -65,3 +65,11 @@ class ConfigError(PgnssError):
 
 class SolverError(PgnssError):
     """An estimator that cannot produce any solution (for example no epoch has a fix)."""
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message as one line: GTSAM's run over a dozen (the first paragraph says
+    what and where; the rest is advice and links)."""
+    text = str(exc).strip()
+    first = text.split("\n\n")[0]
+    return " ".join(first.split())

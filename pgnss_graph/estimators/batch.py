@@ -9,7 +9,7 @@ from typing import Callable
 import gtsam
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import SolverError, one_line
 from ..factors import keys as K
 from ..frames import EnuFrame
 from ..gnss.epochs import GnssEpoch
@@ -48,7 +48,8 @@ def build_batch_graph(epochs: list[GnssEpoch], builder: GnssGraphBuilder,
         if k == 0:
             graph.push_back(builder.prior_factors(0, guesses[0]))
         else:
-            graph.push_back(builder.motion_factors(k - 1, k, ep.t_s - epochs[k - 1].t_s, epochs[k - 1].t_s))
+            graph.push_back(builder.motion_factors(k - 1, k, ep.t_s - epochs[k - 1].t_s, epochs[k - 1].t_s,
+                                                   outage=ep.n == 0))
             values.insert(builder.motion_values(k - 1))
             if jumps[k]:
                 graph.push_back(builder.clock_anchor_factors(k, guesses[k]))
@@ -105,7 +106,7 @@ def solve_batch(epochs: list[GnssEpoch], settings: GraphSettings, frame: EnuFram
         opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
         result = opt.optimize()
     except RuntimeError as exc:
-        raise SolverError(f"batch optimisation failed: {exc}") from None
+        raise SolverError(f"batch optimisation failed: {one_line(exc)}") from None
     err = graph.error(result)
     if not np.isfinite(err):
         raise SolverError("batch optimisation diverged (non-finite error)")

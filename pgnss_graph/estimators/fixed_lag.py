@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import SolverError, one_line
 from ..factors import keys as K
 from ..frames import EnuFrame
 from ..gnss.epochs import GnssEpoch
@@ -61,10 +61,11 @@ class FixedLagEstimator:
             thr.insert((ch, np.array([1e-9])))
         params.setRelinearizeThreshold(thr)
         params.relinearizeSkip = 1
-        if imu is not None:
-            # the preintegrated IMU is orders of magnitude stiffer than the start-up priors:
-            # QR keeps iSAM2's factorisation from declaring that system indeterminate
-            params.setFactorization("QR")
+        # QR, not Cholesky: the clocks (seconds) enter the Doppler factors with c/dt, so the
+        # Hessian's condition number grows with the rate (5 Hz: ~2e18, Cholesky declared x1
+        # indeterminate); the preintegrated IMU is orders of magnitude stiffer than the start-up
+        # priors too. Measured on the built-in canyon: +2 ms per epoch, the same estimates.
+        params.setFactorization("QR")
         self.smoother = gtsam.IncrementalFixedLagSmoother(settings.lag_s, params)
         self.k = -1
         self.last: EpochEstimate | None = None
@@ -120,7 +121,7 @@ class FixedLagEstimator:
             guess, jump = self._guess(ep, dt)
             if pose_guess is not None:
                 guess.pose = pose_guess
-            graph.push_back(b.motion_factors(k - 1, k, dt, self._last_t))
+            graph.push_back(b.motion_factors(k - 1, k, dt, self._last_t, outage=ep.n == 0))
             values.insert(b.motion_values(k - 1))
             if self._clock_chain and self._clock_chain[0][1] <= ep.t_s - self.s.lag_s:
                 self._clock_chain = self._clock_chain[-1:]  # its first state leaves the window now
@@ -151,7 +152,8 @@ class FixedLagEstimator:
                 self.smoother.update()
             est = self.smoother.calculateEstimate()
         except RuntimeError as exc:
-            raise SolverError(f"fixed-lag smoother failed at epoch {ep.index} (t={ep.t_s:.1f}): {exc}") from None
+            raise SolverError(f"fixed-lag smoother failed at epoch {ep.index} (t={ep.t_s:.1f}): "
+                              f"{one_line(exc)}") from None
         pose = est.atPose3(K.X(k))
         if not np.all(np.isfinite(pose.translation())):
             raise SolverError(f"fixed-lag smoother diverged at epoch {ep.index} (t={ep.t_s:.1f})")

@@ -105,11 +105,13 @@ class GnssGraphBuilder:
                                             self.lever, self.T, ep.t_s - prev[1], noise))
         return g
 
-    def motion_factors(self, i: int, j: int, dt_s: float, t_i_s: float | None = None) -> gtsam.NonlinearFactorGraph:
+    def motion_factors(self, i: int, j: int, dt_s: float, t_i_s: float | None = None,
+                       outage: bool = False) -> gtsam.NonlinearFactorGraph:
         """Motion between states i and j (bias key B(i)): the preintegrated IMU where the builder
         has an IMU covering [t_i, t_i + dt] (bias random walk from B(i-1) when that step had the
         IMU too, else a prior), otherwise constant velocity and attitude random walk (its B(i)
-        pinned at zero: that factor has no sensor bias)."""
+        pinned at zero: that factor has no sensor bias); ``outage``: state j has no GNSS
+        measurement, and the constant-velocity model takes ``outage_accel_psd_m2_s3``."""
         s = self.s
         g = gtsam.NonlinearFactorGraph()
         if self.imu is not None and t_i_s is not None:
@@ -130,8 +132,8 @@ class GnssGraphBuilder:
                 if s.nonholonomic_sigma_m_s is not None:
                     g.add(nonholonomic_factor(K.X(j), K.V(j), s.nonholonomic_sigma_m_s))
                 return g
-        g.add(free_motion_factor(K.X(i), K.V(i), K.X(j), K.V(j), K.B(i), dt_s, s.accel_psd_m2_s3,
-                                 s.rot_psd_rad2_s))
+        g.add(free_motion_factor(K.X(i), K.V(i), K.X(j), K.V(j), K.B(i), dt_s,
+                                 s.outage_accel_psd_m2_s3 if outage else s.accel_psd_m2_s3, s.rot_psd_rad2_s))
         g.add(zero_bias_prior(K.B(i)))
         if s.nonholonomic_sigma_m_s is not None:
             g.add(nonholonomic_factor(K.X(j), K.V(j), s.nonholonomic_sigma_m_s))

@@ -24,7 +24,8 @@ class RobustSettings(BaseModel):
 class GraphSettings(BaseModel):
     """Noise models, robust kernels and solver options of the navigation graph.
 
-    Units are in the names. PSDs: ``accel_psd_m2_s3`` white-noise acceleration; ``rot_psd_rad2_s``
+    Units are in the names. PSDs: ``accel_psd_m2_s3`` white-noise acceleration (``outage_accel_psd_m2_s3``
+    into a state without GNSS measurements); ``rot_psd_rad2_s``
     attitude random walk; ``clock_bias_psd_s2_s`` / ``clock_drift_psd_s2_s3`` receiver clock bias
     and drift random walks.
     """
@@ -40,6 +41,9 @@ class GraphSettings(BaseModel):
     doppler_sigma_m_s: float = Field(0.15, gt=0)
     doppler_robust: RobustSettings = RobustSettings(kernel=Kernel.HUBER, k=1.345)
     accel_psd_m2_s3: float = Field(1.0, gt=0)
+    outage_accel_psd_m2_s3: float = Field(9.0, gt=0, description="the motion model's acceleration into "
+                                          "a state without GNSS (an outage): a car turning a corner pulls "
+                                          "3-5 m/s^2, which 1 m^2/s^3 called a 5-sigma event")
     rot_psd_rad2_s: float = Field(0.05, gt=0)
     nonholonomic_sigma_m_s: Optional[float] = Field(None, gt=0, description="None: no constraint "
                                                     "(a Python CustomFactor: slow in long batches)")

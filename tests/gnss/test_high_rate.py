@@ -123,3 +123,25 @@ def test_tag_offsets_are_exact_at_sub_microsecond_level(high_rate):
         assert abs(a.t_s - b.t_s) < 1e-6 and list(a.sat) == list(b.sat)
         worst = max(worst, float(np.max(np.abs(a.pr_m - b.pr_m), initial=0.0)))
     assert worst < 0.02  # F14.3 rounding and the TOW's own float resolution (3e-11 s = 9 mm)
+
+
+@pytest.mark.slow
+def test_every_method_at_5hz_with_lidar(tmp_path):
+    """The 30 s drive simulated with 5 Hz GNSS, LiDAR and IMU: every method of the main job
+    completes (before, the fusion's Cholesky declared the second state indeterminate: the
+    clocks enter the Doppler factors with c/dt) and the fusion beats the snapshot."""
+    import pgnss_graph as pg
+    from pgnss_graph.config import RunConfig
+
+    sc = yaml.safe_load((pg.config_path("short_test.yaml")).read_text())
+    sc.update(name="short_test_5hz", gnss={"rate_hz": 5.0})
+    (tmp_path / "sc.yaml").write_text(yaml.safe_dump(sc))
+    cfg = RunConfig.model_validate({"name": "short_5hz", "plots": False,
+                                    "dataset": {"kind": "simulated", "scenario": str(tmp_path / "sc.yaml")}})
+    r = pg.run(cfg, tmp_path / "run")
+    assert r.complete, r.errors
+    st = r.stats
+    assert len(r.trajectories["fusion_fixed_lag"]) >= 145  # 30 s at 5 Hz
+    for m in ("fusion_fixed_lag", "fusion_fixed_lag_filter", "fusion_batch", "ukf", "fgo_batch"):
+        print(f"{m}: {st[m].h_mean_m:.2f} m at 5 Hz")
+        assert st[m].h_mean_m < st["wls"].h_mean_m, m
