@@ -26,7 +26,7 @@ from ..gnss.epochs import GnssEpoch
 from .gnss_graph import GnssGraphBuilder, StateGuess, initial_guesses
 from ..trajectory import Trajectory
 from .batch import true_times
-from .settings import GraphSettings
+from .settings import Factorization, GraphSettings
 
 
 @dataclass
@@ -61,11 +61,12 @@ class FixedLagEstimator:
             thr.insert((ch, np.array([1e-9])))
         params.setRelinearizeThreshold(thr)
         params.relinearizeSkip = 1
-        # QR, not Cholesky: the clocks (seconds) enter the Doppler factors with c/dt, so the
-        # Hessian's condition number grows with the rate (5 Hz: ~2e18, Cholesky declared x1
-        # indeterminate); the preintegrated IMU is orders of magnitude stiffer than the start-up
-        # priors too. Measured on the built-in canyon: +2 ms per epoch, the same estimates.
-        params.setFactorization("QR")
+        # QR where Cholesky fails (``Factorization``): the preintegrated IMU is orders of
+        # magnitude stiffer than the start-up priors; at high rates the clocks enter the Doppler
+        # factors with c/dt (an ``auto`` navigator is told the rate: NavigatorSettings.for_interval)
+        qr = settings.factorization == Factorization.QR or (settings.factorization == Factorization.AUTO
+                                                              and imu is not None)
+        params.setFactorization("QR" if qr else "CHOLESKY")
         self.smoother = gtsam.IncrementalFixedLagSmoother(settings.lag_s, params)
         self.k = -1
         self.last: EpochEstimate | None = None

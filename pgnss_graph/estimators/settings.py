@@ -15,6 +15,16 @@ class PseudorangeMode(str, Enum):
     DOUBLE_DIFFERENCE = "double_difference"
 
 
+class Factorization(str, Enum):
+    """How iSAM2 factorises. ``auto``: QR with the preintegrated IMU or GNSS faster than 2 Hz
+    (the clocks, in seconds, enter the Doppler factors with c/dt: at 5 Hz Cholesky declared the
+    system indeterminate), Cholesky otherwise (it measured 4-7 % better on the 1 Hz canyon)."""
+
+    AUTO = "auto"
+    QR = "qr"
+    CHOLESKY = "cholesky"
+
+
 class RobustSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
     kernel: Kernel = Kernel.HUBER
@@ -40,6 +50,7 @@ class GraphSettings(BaseModel):
     use_doppler: bool = True
     doppler_sigma_m_s: float = Field(0.15, gt=0)
     doppler_robust: RobustSettings = RobustSettings(kernel=Kernel.HUBER, k=1.345)
+    factorization: Factorization = Factorization.AUTO
     accel_psd_m2_s3: float = Field(1.0, gt=0)
     outage_accel_psd_m2_s3: float = Field(9.0, gt=0, description="the motion model's acceleration into "
                                           "a state without GNSS (an outage): a car turning a corner pulls "
