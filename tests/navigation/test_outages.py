@@ -189,3 +189,19 @@ def test_fusion_through_a_30s_outage_of_the_built_in_canyon():
         st = evaluate(_sub(tr, gap), ds.truth)
         print(f"{tr.source}: in the 30 s outage mean {st.h_mean_m:.2f} m, max {st.h_max_m:.2f} m")
         assert st.h_mean_m < 3.0 and st.h_max_m < 5.0
+
+
+@pytest.mark.slow
+def test_ukf_through_a_30s_outage_of_the_built_in_canyon():
+    """The reference UKF bridges the same outage with its IMU and odometry."""
+    ds = pg.load_dataset(pg.config_path("run_urban_canyon.yaml"))
+    lid = ds.recorded_lidar()
+    t0 = ds.gnss().events[0].t_s
+    g0, g1 = t0 + 150.0, t0 + 180.0
+    ev = [e for e in ds.recorded_events(lid) if not (isinstance(e, GnssEvent) and g0 <= e.t_s < g1)]
+    tr = pg.ukf(ds, lidar=lid).run(ev).trajectory()
+    gap = (tr.t_gps_s >= g0 - 0.5) & (tr.t_gps_s < g1 - 0.5)
+    assert gap.sum() >= 27 and set(tr.status_words()[gap]) == {"predicted"}
+    st = evaluate(_sub(tr, gap), ds.truth)
+    print(f"ukf: in the 30 s outage mean {st.h_mean_m:.2f} m, max {st.h_max_m:.2f} m")
+    assert st.h_mean_m < 3.0 and st.h_max_m < 5.0
