@@ -79,8 +79,11 @@ class Dataset(_Model):
                                                 "first frame (ISO 8601, e.g. 2021-05-17T02:31:00.5Z)")
     T_body_lidar: Optional[Extrinsic] = None
     T_body_imu: Optional[Extrinsic] = Field(None, description="IMU pose in the body (default: aligned)")
-    city_model: Optional[Path] = Field(None, description="GeoJSON footprints or an OSM extract (.osm.pbf)")
+    city_model: Optional[Path] = Field(None, description="GeoJSON footprints, an OSM extract (.osm.pbf) "
+                                       "or KML/KMZ extruded buildings")
     city_default_height_m: float = Field(10.0, gt=0, description="OSM buildings without a height")
+    city_ground_height_m: Optional[float] = Field(None, ge=-500, le=9000, description="KML: WGS-84 "
+                                                  "ellipsoidal height of the ground the buildings stand on")
     enu_origin: Optional[tuple[float, float, float]] = Field(
         None, description="lat_deg, lon_deg, h_m of the local frame (default: the rover's approximate position)")
 

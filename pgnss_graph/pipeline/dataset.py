@@ -174,7 +174,8 @@ def load_dataset(cfg: RunConfig, progress: Progress | None = None) -> Dataset:
                              "give dataset.enu_origin")
         out.frame = EnuFrame.at(np.asarray(x0, float))
     if ds.city_model is not None:
-        out.footprints = read_city_model(ds.city_model, out.frame, ds.city_default_height_m)
+        out.footprints = read_city_model(ds.city_model, out.frame, ds.city_default_height_m,
+                                         ds.city_ground_height_m)
     if ds.lidar is not None:
         if not Path(ds.lidar).exists():
             raise InputFileError(Path(ds.lidar), "LiDAR source not found (dataset.lidar)")
@@ -242,10 +243,18 @@ def _rotation_of(ext: dict | None) -> np.ndarray | None:
     return Extrinsic(**{k: ext[k] for k in ("translation_m", "rotation_rpy_deg") if k in ext}).rotation_matrix()
 
 
-def read_city_model(path: Path, frame: EnuFrame, default_height_m: float) -> list:
-    """Footprints with heights from GeoJSON (``.geojson``/``.json``) or an OpenStreetMap extract
-    (``.osm``, ``.osm.pbf``, ``.pbf``), chosen by the file name."""
+def read_city_model(path: Path, frame: EnuFrame, default_height_m: float,
+                    ground_height_m: float | None = None) -> list:
+    """Footprints with heights from GeoJSON (``.geojson``/``.json``), an OpenStreetMap extract
+    (``.osm``, ``.osm.pbf``, ``.pbf``) or KML/KMZ extruded buildings, chosen by the file name
+    (``ground_height_m``: the ellipsoidal height KML buildings stand on)."""
     name = Path(path).name.lower()
+    if name.endswith((".kml", ".kmz")):
+        from ..citymodel.kml import read_kml
+
+        fps = read_kml(path, frame, ground_height_m=ground_height_m)
+        log.info("%s: %d buildings", path, len(fps))
+        return fps
     if name.endswith((".osm", ".pbf", ".osm.bz2")):
         from ..citymodel.osm import read_osm_buildings
 
