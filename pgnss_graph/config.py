@@ -79,11 +79,13 @@ class Dataset(_Model):
                                                 "first frame (ISO 8601, e.g. 2021-05-17T02:31:00.5Z)")
     T_body_lidar: Optional[Extrinsic] = None
     T_body_imu: Optional[Extrinsic] = Field(None, description="IMU pose in the body (default: aligned)")
-    city_model: Optional[Path] = Field(None, description="GeoJSON footprints, an OSM extract (.osm.pbf) "
-                                       "or KML/KMZ extruded buildings")
+    city_model: Optional[Path] = Field(None, description="GeoJSON footprints, an OSM extract (.osm.pbf), "
+                                       "KML/KMZ extruded buildings or CityGML (.gml)")
     city_default_height_m: float = Field(10.0, gt=0, description="OSM buildings without a height")
     city_ground_height_m: Optional[float] = Field(None, ge=-500, le=9000, description="KML: WGS-84 "
                                                   "ellipsoidal height of the ground the buildings stand on")
+    city_geoid_undulation_m: float = Field(0.0, ge=-120, le=90, description="CityGML: N (ellipsoid minus "
+                                           "geoid) added to the file's heights (Berlin DHHN2016: about 39.5)")
     enu_origin: Optional[tuple[float, float, float]] = Field(
         None, description="lat_deg, lon_deg, h_m of the local frame (default: the rover's approximate position)")
 

@@ -175,7 +175,7 @@ def load_dataset(cfg: RunConfig, progress: Progress | None = None) -> Dataset:
         out.frame = EnuFrame.at(np.asarray(x0, float))
     if ds.city_model is not None:
         out.footprints = read_city_model(ds.city_model, out.frame, ds.city_default_height_m,
-                                         ds.city_ground_height_m)
+                                         ds.city_ground_height_m, ds.city_geoid_undulation_m)
     if ds.lidar is not None:
         if not Path(ds.lidar).exists():
             raise InputFileError(Path(ds.lidar), "LiDAR source not found (dataset.lidar)")
@@ -244,11 +244,16 @@ def _rotation_of(ext: dict | None) -> np.ndarray | None:
 
 
 def read_city_model(path: Path, frame: EnuFrame, default_height_m: float,
-                    ground_height_m: float | None = None) -> list:
+                    ground_height_m: float | None = None, geoid_undulation_m: float = 0.0) -> list:
     """Footprints with heights from GeoJSON (``.geojson``/``.json``), an OpenStreetMap extract
-    (``.osm``, ``.osm.pbf``, ``.pbf``) or KML/KMZ extruded buildings, chosen by the file name
-    (``ground_height_m``: the ellipsoidal height KML buildings stand on)."""
+    (``.osm``, ``.osm.pbf``, ``.pbf``), KML/KMZ extruded buildings or CityGML (``.gml``,
+    ``.citygml``), chosen by the file name (``ground_height_m``: the ellipsoidal height KML
+    buildings stand on; ``geoid_undulation_m``: N added to CityGML heights)."""
     name = Path(path).name.lower()
+    if name.endswith((".gml", ".citygml")):
+        from ..citymodel.citygml import read_citygml
+
+        return read_citygml(path, frame, geoid_undulation_m)
     if name.endswith((".kml", ".kmz")):
         from ..citymodel.kml import read_kml
 
