@@ -61,12 +61,8 @@ class FixedLagEstimator:
             thr.insert((ch, np.array([1e-9])))
         params.setRelinearizeThreshold(thr)
         params.relinearizeSkip = 1
-        # QR where Cholesky fails (``Factorization``): the preintegrated IMU is orders of
-        # magnitude stiffer than the start-up priors; at high rates the clocks enter the Doppler
-        # factors with c/dt (an ``auto`` navigator is told the rate: NavigatorSettings.for_interval)
-        qr = settings.factorization == Factorization.QR or (settings.factorization == Factorization.AUTO
-                                                              and imu is not None)
-        params.setFactorization("QR" if qr else "CHOLESKY")
+        # QR unless told otherwise (``Factorization``: Cholesky fails on the clocks' conditioning)
+        params.setFactorization("CHOLESKY" if settings.factorization == Factorization.CHOLESKY else "QR")
         self.smoother = gtsam.IncrementalFixedLagSmoother(settings.lag_s, params)
         self.k = -1
         self.last: EpochEstimate | None = None

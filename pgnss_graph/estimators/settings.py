@@ -16,11 +16,13 @@ class PseudorangeMode(str, Enum):
 
 
 class Factorization(str, Enum):
-    """How iSAM2 factorises. ``auto``: QR with the preintegrated IMU or GNSS faster than 2 Hz
-    (the clocks, in seconds, enter the Doppler factors with c/dt: at 5 Hz Cholesky declared the
-    system indeterminate), Cholesky otherwise (it measured 4-7 % better on the 1 Hz canyon)."""
+    """How iSAM2 factorises. QR (default): the clocks, in seconds, enter the Doppler factors
+    with c/dt and the clock chain with its tiny random walk, so the system's condition number
+    is huge; Cholesky declared it indeterminate at 5 Hz and on real data whenever a
+    constellation lost every pseudorange for an epoch (hk-tst-20210517 with its city model).
+    Cholesky is kept as an option: on the 1 Hz built-in canyon it gave 2.29 m for fgo_fixed_lag
+    against QR's 2.39 m (different relinearisation paths, not a better model)."""
 
-    AUTO = "auto"
     QR = "qr"
     CHOLESKY = "cholesky"
 
@@ -50,7 +52,7 @@ class GraphSettings(BaseModel):
     use_doppler: bool = True
     doppler_sigma_m_s: float = Field(0.15, gt=0)
     doppler_robust: RobustSettings = RobustSettings(kernel=Kernel.HUBER, k=1.345)
-    factorization: Factorization = Factorization.AUTO
+    factorization: Factorization = Factorization.QR
     accel_psd_m2_s3: float = Field(1.0, gt=0)
     outage_accel_psd_m2_s3: float = Field(9.0, gt=0, description="the motion model's acceleration into "
                                           "a state without GNSS (an outage): a car turning a corner pulls "

@@ -17,7 +17,7 @@ method                 LiDAR NLOS  odometry     city-model prior  drop model-blo
 from __future__ import annotations
 
 from ..config import CityNlos, FusionSettings, NavigatorOptions, PerceptionSettings
-from ..estimators.settings import Factorization, GraphSettings
+from ..estimators.settings import GraphSettings
 from ..perception.cn0_model import OnlineCn0Envelope
 from ..perception.nlos import NlosConfig, NoReflector
 from .nlos import NlosSettings
@@ -55,14 +55,6 @@ class NavigatorSettings(NavigatorOptions):
         return cls(graph=graph or GraphSettings(), perception=perception or PerceptionSettings(), fusion=f,
                    odometry=True, city_model_priors=f.use_city_model_priors, lidar_nlos=f.lidar_nlos,
                    drop_model_blocked=f.city_model_nlos, imu=f.imu, **kw)
-
-    def for_interval(self, interval_s: float | None) -> "NavigatorSettings":
-        """These settings for GNSS epochs ``interval_s`` apart (the RINEX header's INTERVAL or
-        the first steps): faster than 2 Hz, ``graph.factorization`` ``auto`` becomes QR."""
-        g = self.graph
-        if g.factorization == Factorization.AUTO and interval_s is not None and interval_s < 0.5:
-            return self.model_copy(update={"graph": g.model_copy(update={"factorization": Factorization.QR})})
-        return self
 
     def nlos_settings(self) -> NlosSettings:
         p = self.perception

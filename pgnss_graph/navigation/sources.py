@@ -51,12 +51,6 @@ class GnssInputs:
     def t_s(self) -> np.ndarray:
         return np.array([e.t_s for e in self.events])
 
-    @property
-    def first_interval_s(self) -> float | None:
-        """Median of the first ten epoch steps (s), None with fewer than two epochs."""
-        t = np.array([e.t_s for e in self.events[:11]])
-        return float(np.median(np.diff(t))) if t.size > 1 else None
-
 
 def gnss_inputs(rover: Observations, nav: NavData, systems: str, graph: GraphSettings | None = None,
                 spp: SppConfig | None = None, base: Observations | None = None,

@@ -208,15 +208,11 @@ class Stages:
         return self.cfg.graph.model_copy(update={"pseudorange_mode": mode})
 
     def navigator_settings(self, kind: str) -> NavigatorSettings:
-        """The navigator's settings, for the data's GNSS rate (the header's INTERVAL, else the
-        first epoch steps: what a receiver announces, no statistic of the drive)."""
         cfg = self.cfg
         opts = cfg.navigator.model_dump()
         if kind == "fusion":
-            s = NavigatorSettings.fusion_of(self.fusion_graph_settings(), cfg.perception, cfg.fusion, **opts)
-        else:
-            s = NavigatorSettings.gnss(cfg.graph, cfg.perception, **opts)
-        return s.for_interval(self.data.rover.header.interval_s or self.gnss().first_interval_s)
+            return NavigatorSettings.fusion_of(self.fusion_graph_settings(), cfg.perception, cfg.fusion, **opts)
+        return NavigatorSettings.gnss(cfg.graph, cfg.perception, **opts)
 
     def _events(self, lidar: RecordedLidar | None, imu: bool = True):
         return replay(self.gnss().events, lidar.events() if lidar is not None else None,

@@ -61,3 +61,22 @@ def highest_satellite(events, t_s: float) -> str:
     """The satellite at the highest elevation in the first epoch at or after ``t_s``."""
     ep = next(e.epoch for e in events if isinstance(e, GnssEvent) and e.t_s >= t_s and e.epoch.n)
     return str(ep.sat[int(np.argmax(ep.el_rad))])
+
+
+def drop_constellation(events, system: str, t0_s: float, t1_s: float) -> list:
+    """Every ``system`` measurement gone in [t0, t1) (a constellation blocked by a street)."""
+    out = []
+    for e in events:
+        if isinstance(e, GnssEvent) and t0_s <= e.t_s < t1_s:
+            keep = e.epoch.system != system
+            ep = e.epoch
+            arrays = {k: getattr(ep, k)[keep] for k in ("sat", "system", "pr_m", "pr_sigma_m", "sat_pos_ecef_m",
+                                                       "sat_vel_ecef_m_s", "sat_clk_s", "sat_clk_drift_s_s",
+                                                       "rate_m_s", "rate_sigma_m_s", "wavelength_m", "el_rad",
+                                                       "az_rad", "cn0_dbhz", "correction_m", "rec_index")}
+            for k in ("sd_m", "sd_sigma_m"):
+                if getattr(ep, k) is not None:
+                    arrays[k] = getattr(ep, k)[keep]
+            e = _edit(e, **arrays)
+        out.append(e)
+    return out

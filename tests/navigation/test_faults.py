@@ -19,6 +19,9 @@ false pseudorange +10 m        hard to see against NLOS; undetected it moves an 
                                10 m / sqrt(n) ~ 2.5 m. Bound: within 1 m of the fault-free run
 receiver clock jump 1 ms       common to all pseudoranges: the clock absorbs it exactly, the
                                jump detector cuts the clock chain. Bound: within 0.3 m
+a constellation blocked 5 s    its clock starts from priors alone: the run must complete (it
+at start-up                    did not with Cholesky); GPS alone carries the start, so from
+                               10 s after it: within 1 m of the fault-free run
 city-model building missing    the nearest building to the route: its NLOS is no longer
                                predicted by the model (LiDAR and C/N0 still see it), its walls
                                cannot be matched. Bound: within 0.5 m in the window
@@ -118,6 +121,20 @@ def test_gnss_only_clock_jump(short):
     w, w0 = _window(tr, ds.truth, a, a + 15.0), _window(base, ds.truth, a, a + 15.0)
     print(f"1 ms clock jump: {w.h_mean_m:.2f} m after it (fault-free {w0.h_mean_m:.2f})")
     assert w.h_mean_m <= w0.h_mean_m + 0.3
+
+
+def test_gnss_only_with_a_constellation_blocked_at_start_up(short):
+    """No BeiDou for the first 5 s: its clock starts with nothing but priors and the chain
+    (Cholesky declared that system indeterminate, which is why iSAM2 factorises by QR). The
+    run completes; GPS alone carries the start, so the drive may be worse, not broken."""
+    ds, t0, events, run, base = short
+    tr = run(F.drop_constellation(events, "C", t0 - 1.0, t0 + 5.0))
+    a, b = evaluate(tr, ds.truth), evaluate(base, ds.truth)
+    w, w0 = _window(tr, ds.truth, t0 + 15.0, t0 + 40.0), _window(base, ds.truth, t0 + 15.0, t0 + 40.0)
+    print(f"BeiDou blocked for 5 s at start-up: {a.h_mean_m:.2f} m over the drive (fault-free {b.h_mean_m:.2f}), "
+          f"{w.h_mean_m:.2f} m from 10 s after it ({w0.h_mean_m:.2f})")
+    assert a.availability == pytest.approx(b.availability, abs=0.05)
+    assert w.h_mean_m <= w0.h_mean_m + 1.0
 
 
 # -- slow: the fusion navigator on the built-in canyon -----------------------------------------------
