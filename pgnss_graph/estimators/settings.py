@@ -18,10 +18,12 @@ class PseudorangeMode(str, Enum):
 class Factorization(str, Enum):
     """How iSAM2 factorises. QR (default): the clocks, in seconds, enter the Doppler factors
     with c/dt and the clock chain with its tiny random walk, so the system's condition number
-    is huge; Cholesky declared it indeterminate at 5 Hz and on real data whenever a
-    constellation lost every pseudorange for an epoch (hk-tst-20210517 with its city model).
-    Cholesky is kept as an option: on the 1 Hz built-in canyon it gave 2.29 m for fgo_fixed_lag
-    against QR's 2.39 m (different relinearisation paths, not a better model)."""
+    is huge, and Cholesky declared it indeterminate at 5 Hz, whenever a constellation had no
+    pseudorange from the start (hk-tst-20210517 with its city model) and at the first epoch
+    after a 10 s outage of the fusion. The price, measured with Cholesky where it survives: the
+    smoothed fixed-lag output 2.39 vs 2.29 m (built-in canyon), 3.77 vs 3.68 m (hk-tst-20190428),
+    5.63 vs 4.47 m (hk-tst-20210517 M8T); the zero-delay output within 3 %, the batch equal.
+    """
 
     QR = "qr"
     CHOLESKY = "cholesky"
