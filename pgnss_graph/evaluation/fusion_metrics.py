@@ -14,7 +14,7 @@ import numpy as np
 
 from ..frames import EnuFrame
 from .consistency import nees, nees_band
-from .metrics import _interp_truth
+from .metrics import interp_truth
 from .trajectory_io import Trajectory
 
 
@@ -31,7 +31,7 @@ def truth_body_enu(truth: Trajectory, t_s: np.ndarray, frame: EnuFrame, R_enu_bo
     else:
         tt = np.sort(truth.t_gps_s[truth.available])
         dt = float(np.median(np.diff(tt))) if tt.size > 1 else 1.0
-        ant = _interp_truth(truth, t, max_gap_s=2.5 * dt)
+        ant = interp_truth(truth, t, max_gap_s=2.5 * dt)
     return frame.to_enu(ant) - np.einsum("nij,j->ni", R_enu_body, np.asarray(lever_arm_m, float))
 
 

@@ -62,7 +62,7 @@ class MatchedErrors:
         return np.abs(self.err_enu_m[:, 2])
 
 
-def _interp_truth(truth: Trajectory, t: np.ndarray, max_gap_s: float) -> np.ndarray:
+def interp_truth(truth: Trajectory, t: np.ndarray, max_gap_s: float) -> np.ndarray:
     """Truth positions at times t (linear interpolation), NaN where truth has a gap."""
     tt = truth.t_gps_s
     ok = truth.available
@@ -125,7 +125,7 @@ def match(estimate: Trajectory, truth: Trajectory, max_dt_s: float | None = None
     avail = close & estimate.available[rows]
     err = np.full((t_eval.size, 3), np.nan)
     if np.any(avail):
-        ref = _interp_truth(truth, te[rows[avail]], max_gap_s=2.5 * dt_truth)
+        ref = interp_truth(truth, te[rows[avail]], max_gap_s=2.5 * dt_truth)
         good = np.isfinite(ref).all(axis=1)
         e = np.full((avail.sum(), 3), np.nan)
         e[good] = enu_errors(estimate.pos_ecef_m[rows[avail]][good], ref[good])

@@ -138,6 +138,18 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
                 lines.append(f"| {name} | {_fmt('m', m['h_mean_m'])} | {_fmt('m', m['h_std_m'])} | "
                              f"{_fmt('m', m['h_rms_m'])} | {_fmt('availability', m['availability'])} | "
                              f"{m['n_epochs']} |")
+    cov = metrics.get("city_model_coverage")
+    if cov:
+        lines += ["", "## Inside and outside the city model's coverage", "",
+                  f"Epochs whose truth lies within {cov['radius_m']:g} m of a modelled building: "
+                  f"{100 * cov['share_inside']:.1f} % (the truth only splits the evaluation).", "",
+                  "| method | inside: mean (m) | 95th (m) | availability | outside: mean (m) | 95th (m) | "
+                  "availability |", "|---|---|---|---|---|---|---|"]
+        for name, a in cov["inside"].items():
+            b = cov["outside"][name]
+            lines.append(f"| {name} | {_fmt('m', a['h_mean_m'])} | {_fmt('m', a['h_p95_m'])} | "
+                         f"{_fmt('availability', a['availability'])} | {_fmt('m', b['h_mean_m'])} | "
+                         f"{_fmt('m', b['h_p95_m'])} | {_fmt('availability', b['availability'])} |")
     fu = metrics.get("fusion")
     if fu:
         lines += _fusion_section(fu)

@@ -134,6 +134,9 @@ class RunOutputs:
                                  "offline_look_ahead": [n for n in methods_json if not methods_json[n]["online"]]}}
         if table2:
             metrics["nlos_epochs"] = table2
+        cov = self._coverage(matched)
+        if cov:
+            metrics["city_model_coverage"] = cov
         self.matched = matched
         fusion_block, fusion_plots = self._fusion()
         if fusion_block:
@@ -149,6 +152,25 @@ class RunOutputs:
 
         write_report(out / "report.md", data.name, metrics, stats, plots, data.truth_label)
         return stats, metrics
+
+    def _coverage(self, matched: dict[str, MatchedErrors], radius_m: float = 30.0) -> dict:
+        """Every method's errors at the epochs whose truth lies within ``radius_m`` of a modelled
+        building and at the others (a real model covers part of a drive; only the evaluation
+        uses the truth)."""
+        d = self.data
+        if not matched or not d.footprints or d.truth is None or d.frame is None:
+            return {}
+        from ..evaluation.coverage import coverage_mask, split
+
+        out = {"radius_m": radius_m, "inside": {}, "outside": {}}
+        for name, mm in matched.items():
+            mask = coverage_mask(mm, d.truth, d.frame, d.footprints, radius_m)
+            out.setdefault("share_inside", round(float(mask.mean()), 4) if mask.size else 0.0)
+            for key, part in zip(("inside", "outside"), split(mm, mask)):
+                s = error_stats(part)
+                out[key][name] = {k: _round(getattr(s, k)) for k in ("h_mean_m", "h_p95_m", "availability")}
+                out[key][name]["n_epochs"] = s.n_epochs
+        return out
 
     # -- NLOS -----------------------------------------------------------------------------------
     def truth_nlos(self):
