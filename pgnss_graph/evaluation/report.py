@@ -107,6 +107,11 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
             row = [_fmt(k, m.get(k)) for k, _ in _TABLE]
             lines.append(f"| {name} | " + " | ".join(row) + f" | {_fmt('v', m.get('v_rms_m'))} | "
                          f"{m.get('n_epochs', '-')} |")
+        pred = {n: m["predicted"] for n, m in methods.items() if m.get("predicted")}
+        if pred:
+            lines += ["", "States predicted through GNSS outages (no measurement; not in the table above): "
+                      + "; ".join(f"`{n}` {p['n']}, mean {_fmt('m', p['h_mean_m'])} m, max "
+                                  f"{_fmt('m', p['h_max_m'])} m" for n, p in pred.items()) + "."]
     else:
         lines += ["No ground truth for this dataset: only availability is reported.", "",
                   "| method | availability | epochs |", "|---|---|---|"]

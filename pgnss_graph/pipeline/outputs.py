@@ -79,6 +79,13 @@ def _round(v) -> float | None:
     return None if v is None or not np.isfinite(v) else round(float(v), 4)
 
 
+def _without(tr, drop: np.ndarray):
+    """``tr`` with the rows ``drop`` marked unavailable (a shallow copy)."""
+    import dataclasses
+
+    return dataclasses.replace(tr, available=np.asarray(tr.available, bool) & ~drop)
+
+
 class RunOutputs:
     """Writes a run folder from the stages' results."""
 
@@ -115,13 +122,21 @@ class RunOutputs:
             if lat is not None and np.isfinite(lat).any():
                 entry["epoch_latency_p50_ms"] = round(float(np.nanpercentile(lat, 50)) * 1e3, 3)
             if data.truth is not None:
-                mm = match(r, data.truth)
+                # the main figures are those of the GNSS fixes; states predicted through an
+                # outage (no measurement) are reported on their own, so availability stays
+                # comparable with a snapshot solver and with RTKLIB
+                predicted = r.status_words() == "predicted"
+                mm = match(_without(r, predicted), data.truth)
                 s = error_stats(mm)
                 stats[name], matched[name] = s, mm
                 entry.update({k: _round(getattr(s, k)) for k in (
                     "h_mean_m", "h_std_m", "h_rms_m", "h_p50_m", "h_p95_m", "h_max_m", "v_rms_m",
                     "availability")})
                 entry["n_epochs"] = s.n_epochs
+                if predicted.any():
+                    sp = error_stats(match(_without(r, ~predicted), data.truth))
+                    entry["predicted"] = {"n": int(predicted.sum()), "h_mean_m": _round(sp.h_mean_m),
+                                          "h_max_m": _round(sp.h_max_m)}
             else:
                 entry["availability"] = round(float(np.mean(r.available)), 4)
                 entry["n_epochs"] = int(len(r))

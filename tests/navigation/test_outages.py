@@ -205,3 +205,24 @@ def test_ukf_through_a_30s_outage_of_the_built_in_canyon():
     st = evaluate(_sub(tr, gap), ds.truth)
     print(f"ukf: in the 30 s outage mean {st.h_mean_m:.2f} m, max {st.h_max_m:.2f} m")
     assert st.h_mean_m < 3.0 and st.h_max_m < 5.0
+
+
+@pytest.mark.realdata
+def test_f9p_blackout_is_predicted_and_kept_apart_in_the_metrics(tmp_path):
+    """hk-tst-20210517's F9P has no epoch for 130 s: the graph predicts through it, and the run's
+    main figures stay those of the fixes (availability as the snapshot's, 83.5 %), the predicted
+    states reported on their own."""
+    from pathlib import Path
+
+    from pgnss_graph.config import load_run_config
+
+    data_path("hk-tst-20210517")
+    cfg = load_run_config(Path(__file__).resolve().parents[2] / "configs" / "hk_tst_20210517_f9p.yaml")
+    cfg = cfg.model_copy(update={"methods": ["wls", "fgo_batch"], "plots": False})
+    r = pg.run(cfg, tmp_path / "run")
+    m = r.metrics["methods"]
+    assert m["fgo_batch"]["availability"] == pytest.approx(m["wls"]["availability"], abs=0.002)
+    assert m["fgo_batch"]["predicted"]["n"] == 130
+    assert m["fgo_batch"]["h_mean_m"] < m["wls"]["h_mean_m"]
+    tr = r.trajectories["fgo_batch"]
+    assert (tr.status_words() == "predicted").sum() == 130 and tr.available.all()
