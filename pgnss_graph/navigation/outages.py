@@ -53,6 +53,13 @@ class OutageBridge:
             return False
         return t_now_s >= t_last_s + (1.0 if in_outage else 1.75) * iv - 1e-9
 
+    def times(self, t_last_s: float, t_now_s: float, in_outage: bool, gnss: bool) -> list[float]:
+        """Times of the predicted states an event at ``t_now_s`` calls for: its own time when it
+        shows an epoch missing, or for a GNSS epoch (``gnss``) the grid between (see ``grid``)."""
+        if gnss:
+            return self.grid(t_last_s, t_now_s, in_outage)
+        return [t_now_s] if self.due(t_last_s, t_now_s, in_outage) else []
+
     def grid(self, t_last_s: float, t_epoch_s: float, in_outage: bool) -> list[float]:
         """Predicted times on the GNSS grid between the last state and a GNSS epoch at
         ``t_epoch_s`` that comes after a gap (none when it is only late)."""

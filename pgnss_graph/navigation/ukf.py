@@ -114,9 +114,7 @@ class UkfNavigator:
         if self.ukf is None:
             return out
         in_outage = bool(self.history) and self.history[-1].status == "predicted"
-        times = (self.outages.grid(self._t_last, t_s, in_outage) if gnss
-                 else ([t_s] if self.outages.due(self._t_last, t_s, in_outage) else []))
-        for t_p in times:
+        for t_p in self.outages.times(self._t_last, t_s, in_outage, gnss):
             est = self._on_gnss(GnssEvent(t_p, GnssEpoch.empty(t_p)))
             self.history.append(est)
             out.append(est)

@@ -22,24 +22,7 @@ def _gps_s(y, mo, d, h, mi, s) -> float:
 
 def cut_rinex_obs(src: Path, dst: Path, t_cut_s: float) -> int:
     """Copy the header and the epochs with t <= ``t_cut_s`` (GPS s); returns the epochs kept."""
-    lines = Path(src).read_text().splitlines(keepends=True)
-    out, kept, keep = [], 0, True
-    in_header = True
-    for ln in lines:
-        if in_header:
-            out.append(ln)
-            in_header = "END OF HEADER" not in ln
-            continue
-        if ln.startswith(">"):
-            f = ln[1:].split()
-            keep = _gps_s(*f[:6]) <= t_cut_s + 1e-6
-            if not keep:
-                break
-            kept += 1
-        if keep:
-            out.append(ln)
-    Path(dst).write_text("".join(out))
-    return kept
+    return keep_rinex_obs_epochs(src, dst, lambda t: t <= t_cut_s + 1e-6)[0]
 
 
 def cut_rinex_nav(src: Path, dst: Path, t_cut_s: float) -> tuple[int, int]:

@@ -175,35 +175,39 @@ def test_predicted_states_are_causal():
     assert all(r.odometry is not None for r in records if r.epoch.n == 0)
 
 
-@pytest.mark.slow
-def test_fusion_through_a_30s_outage_of_the_built_in_canyon():
+def _through_the_canyon_outage(make_nav, smoothed_too: bool) -> list[tuple[str, object]]:
+    """(name, error statistics inside the gap) of the zero-delay (and with ``smoothed_too`` the
+    lag-smoothed) trajectory of ``make_nav(ds, lidar)``'s navigator run through a 30 s GNSS
+    outage of the built-in canyon (150-180 s)."""
     ds = pg.load_dataset(pg.config_path("run_urban_canyon.yaml"))
     lid = ds.recorded_lidar()
     t0 = ds.gnss().events[0].t_s
     g0, g1 = t0 + 150.0, t0 + 180.0
-    ev = [e for e in ds.recorded_events(lid) if not (isinstance(e, GnssEvent) and g0 <= e.t_s < g1)]
-    nav = pg.navigator(ds, "fusion", lidar=lid).run(ev)
-    for tr in (nav.trajectory(), nav.trajectory(smoothed=True)):
+    nav = make_nav(ds, lid).run([e for e in ds.recorded_events(lid)
+                                 if not (isinstance(e, GnssEvent) and g0 <= e.t_s < g1)])
+    trs = (nav.trajectory(), nav.trajectory(smoothed=True)) if smoothed_too else (nav.trajectory(),)
+    out = []
+    for tr in trs:
         gap = (tr.t_gps_s >= g0 - 0.5) & (tr.t_gps_s < g1 - 0.5)
         assert gap.sum() >= 27 and set(tr.status_words()[gap]) == {"predicted"}
         st = evaluate(_sub(tr, gap), ds.truth)
         print(f"{tr.source}: in the 30 s outage mean {st.h_mean_m:.2f} m, max {st.h_max_m:.2f} m")
+        out.append((tr.source, st))
+    return out
+
+
+@pytest.mark.slow
+def test_fusion_through_a_30s_outage_of_the_built_in_canyon():
+    res = _through_the_canyon_outage(lambda ds, lid: pg.navigator(ds, "fusion", lidar=lid), smoothed_too=True)
+    assert len(res) == 2
+    for _, st in res:
         assert st.h_mean_m < 3.0 and st.h_max_m < 5.0
 
 
 @pytest.mark.slow
 def test_ukf_through_a_30s_outage_of_the_built_in_canyon():
     """The reference UKF bridges the same outage with its IMU and odometry."""
-    ds = pg.load_dataset(pg.config_path("run_urban_canyon.yaml"))
-    lid = ds.recorded_lidar()
-    t0 = ds.gnss().events[0].t_s
-    g0, g1 = t0 + 150.0, t0 + 180.0
-    ev = [e for e in ds.recorded_events(lid) if not (isinstance(e, GnssEvent) and g0 <= e.t_s < g1)]
-    tr = pg.ukf(ds, lidar=lid).run(ev).trajectory()
-    gap = (tr.t_gps_s >= g0 - 0.5) & (tr.t_gps_s < g1 - 0.5)
-    assert gap.sum() >= 27 and set(tr.status_words()[gap]) == {"predicted"}
-    st = evaluate(_sub(tr, gap), ds.truth)
-    print(f"ukf: in the 30 s outage mean {st.h_mean_m:.2f} m, max {st.h_max_m:.2f} m")
+    ((_, st),) = _through_the_canyon_outage(lambda ds, lid: pg.ukf(ds, lidar=lid), smoothed_too=False)
     assert st.h_mean_m < 3.0 and st.h_max_m < 5.0
 
 
