@@ -12,8 +12,4 @@ dataset:
   systems: GC
   city_model: ../../shared/data/hk-tst-20210517/demo_HK_TST_fix.kml
   enu_origin: [22.2990, 114.1780, 1.0]   # the road (the M8T's APPROX POSITION is 300 m off, 59 m up)
-methods: [ls, wls, fgo_batch, fgo_fixed_lag]
-# The model's own NLOS decisions are off until the city-model methods of issue 13 land: taken as
-# they are (exclusion without a geometry floor) they made fgo_batch worse on the M8T (5.92 m
-# against 4.04 m with them off; 4.67 m without the model at all).
-perception: {city_model_nlos: false, use_city_model: false}
+methods: [ls, wls, fgo_batch, fgo_fixed_lag, wls_city, fgo_city_batch, fgo_city_fixed_lag]

@@ -207,6 +207,39 @@ class FusionSettings(_Model):
     plots_every: int = Field(5, ge=1, description="covariance ellipse every n-th prior in the plot")
 
 
+class CityGnssSettings(_Model):
+    """City-model-aided GNSS without LiDAR: ``wls_city``, ``fgo_city_fixed_lag``, ``fgo_city_batch``.
+
+    At each epoch the city model is ray cast from the *predicted* antenna and from candidates
+    around it (rings at one and two sigma of the prediction; shadow matching at a start-up); a
+    signal is *model-blocked* where the weighted share of blocked candidates reaches
+    ``robust_share``. ``exclude``: which model-blocked signals are dropped ('all'; 'uncorrected'
+    with ``reflection_correction``: those without the model's reflection correction; 'none').
+    A drop needs the signal's C/N0 to confirm it: a deficit below the LOS envelope more than
+    ``cn0_margin_db`` beyond the median deficit of the model-clear signals so far (None: no
+    confirmation); an unconfirmed model-blocked signal is kept with ``unconfirmed_sigma_m`` more
+    noise. Floors: at least ``min_kept`` signals and an HDOP within ``max_hdop`` at the
+    prediction, the least-blocked dropped signals coming back with ``restored_sigma_m`` more
+    noise. ``oracle``: where the data set has a truth, each city method is also run with the
+    decisions taken at the true position (``<method>_oracle``, evaluation only).
+
+    Defaults chosen on hk-tst-20210517's M8T (the calibration drive; the F9P and the 2019 drive
+    are kept aside), inside the model's coverage: the model's reflection corrections made
+    ``fgo_city_batch`` worse (4.63 m against 3.50 m with exclusion), exclusion without C/N0
+    confirmation left ``wls_city`` at 0.99 x ``wls``; with it 0.93 x.
+    """
+
+    exclude: CityNlos = CityNlos.ALL
+    reflection_correction: bool = False
+    robust_share: float = Field(0.8, gt=0.5, le=1.0)
+    cn0_margin_db: Optional[float] = 6.0
+    unconfirmed_sigma_m: float = Field(5.0, ge=0)
+    min_kept: int = Field(8, ge=0)
+    max_hdop: Optional[float] = Field(3.0, gt=0)
+    restored_sigma_m: float = Field(10.0, ge=0)
+    oracle: bool = True
+
+
 class NavigatorOptions(_Model):
     """How the online navigators start and search (``navigation.settings.NavigatorSettings``).
 
@@ -238,6 +271,7 @@ class RunConfig(_Model):
     fusion: FusionSettings = FusionSettings()
     ukf: UkfSettings = UkfSettings()
     navigator: NavigatorOptions = NavigatorOptions()
+    city: CityGnssSettings = CityGnssSettings()
     plots: bool = True
 
     @property

@@ -18,8 +18,13 @@ class Method(str, Enum):
     FUSION_BATCH = "fusion_batch"
     FUSION_FIXED_LAG = "fusion_fixed_lag"
     UKF = "ukf"
+    WLS_CITY = "wls_city"
+    FGO_CITY_BATCH = "fgo_city_batch"
+    FGO_CITY_FIXED_LAG = "fgo_city_fixed_lag"
 
 
 SNAPSHOT_METHODS = (Method.LS, Method.WLS, Method.DGNSS)
+#: city-model-aided GNSS without LiDAR (issue 13): the model's ray-cast decisions at the prediction
+CITY_METHODS = (Method.WLS_CITY, Method.FGO_CITY_BATCH, Method.FGO_CITY_FIXED_LAG)
 
-__all__ = ["Method", "SNAPSHOT_METHODS"]
+__all__ = ["Method", "SNAPSHOT_METHODS", "CITY_METHODS"]

@@ -105,7 +105,8 @@ def trajectories_over_map(tracks_enu: dict[str, np.ndarray], path: str | Path,
 
 
 ACTION_STYLE = {"los": ("#2ca02c", "o", "LOS"), "corrected": ("#ff7f0e", "s", "NLOS corrected"),
-                "excluded": ("#d62728", "x", "NLOS excluded"), "downweighted": ("#9467bd", "^", "NLOS down-weighted")}
+                "excluded": ("#d62728", "x", "NLOS excluded"), "downweighted": ("#9467bd", "^", "NLOS down-weighted"),
+                "model_blocked": ("#8c564b", "x", "blocked by the model, excluded")}
 
 
 def skyplot(view, path: str | Path, title: str = "", truth_nlos: np.ndarray | None = None) -> Path:

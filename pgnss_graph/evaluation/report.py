@@ -88,6 +88,37 @@ def _fusion_section(fu: dict) -> list[str]:
     return lines
 
 
+def _percent(v) -> str:
+    return "-" if v is None else f"{100 * v:.0f} %"
+
+
+def _city_section(city: dict) -> list[str]:
+    lines = ["", "## City-model methods (no LiDAR)", "",
+             "Each city method against its plain method and against its oracle (the same rules with the "
+             "decisions taken at the true position: evaluation only). 2D mean (m); 'reached': the share of "
+             "the oracle's gain the causal decisions reach.", "",
+             "| method | plain | part | plain (m) | city (m) | ratio | oracle (m) | reached |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, row in city["pairs"].items():
+        for part in ("all", "inside", "outside"):
+            e = row.get(part)
+            if not e:
+                continue
+            lines.append(f"| {name} | {row['plain']} | {part} | {_fmt('m', e['plain_m'])} | "
+                         f"{_fmt('m', e['city_m'])} | "
+                         f"{'-' if e.get('ratio') is None else format(e['ratio'], '.3f')} | "
+                         f"{_fmt('m', e['oracle_m'])} | "
+                         f"{_percent(e.get('share_of_oracle_gain'))} |")
+    d = city.get("decisions")
+    if d:
+        lines += ["", f"Decisions of `fgo_city_fixed_lag` (at each epoch's prediction): {d['signals']} signals, "
+                  f"{d['excluded']} excluded as blocked by the model, {d['downweighted_unconfirmed']} blocked but "
+                  f"not confirmed by their C/N0 (down-weighted), {d['corrected']} corrected."
+                  + ("" if d["overlaps_drive"] else " **The model does not overlap the drive**: the city methods "
+                     "equal the plain ones.")]
+    return lines
+
+
 def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str, ErrorStats],
                  plots: list[Path], truth_label: str) -> Path:
     lines = [f"# pgnss_graph run: {dataset}", ""]
@@ -155,6 +186,9 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
             lines.append(f"| {name} | {_fmt('m', a['h_mean_m'])} | {_fmt('m', a['h_p95_m'])} | "
                          f"{_fmt('availability', a['availability'])} | {_fmt('m', b['h_mean_m'])} | "
                          f"{_fmt('m', b['h_p95_m'])} | {_fmt('availability', b['availability'])} |")
+    city = metrics.get("city")
+    if city:
+        lines += _city_section(city)
     fu = metrics.get("fusion")
     if fu:
         lines += _fusion_section(fu)

@@ -75,6 +75,8 @@ class EpochDecisions:
     cn0_deficit_db : (n,) below the LOS envelope
     edges : the LiDAR top edges the decision used (skyplots)
     shadow : the shadow-matching posterior when the prediction was too uncertain (else None)
+    blocked_share : (n,) share of candidate positions from which the model blocks each line of
+        sight (None without a city model);  antenna_enu_m : (3,) where the model was cast from
     """
 
     sat: np.ndarray
@@ -91,6 +93,8 @@ class EpochDecisions:
     cn0_deficit_db: np.ndarray
     edges: TopEdges | None = None
     shadow: object | None = None
+    blocked_share: np.ndarray | None = None
+    antenna_enu_m: np.ndarray | None = None
 
     @classmethod
     def none(cls, ep: GnssEpoch) -> "EpochDecisions":
@@ -112,6 +116,7 @@ class NlosSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     lidar: bool = True
+    city_model: bool = True  # False: the city model decides nothing (heights for the LiDAR only)
     complete_with_city_model: bool = True
     use_city_model_heights: bool = True
     drop_model_blocked: str = "none"  # none | uncorrected | all
@@ -131,8 +136,20 @@ class NlosSettings(BaseModel):
     # built-in canyon: fusion_fixed_lag 0.78 -> 0.81 m (restoring them as line of sight instead:
     # 1.39 m). 0 turns the floor off.
     min_kept: int = 6
+    # geometry floor after the count floor (None: none): while the signals kept leave an HDOP
+    # above max_hdop at the prediction, the least-blocked dropped signal (then the strongest)
+    # comes back. Exclusion alone can leave only high satellites: on a real drive HDOP 1.2 ->
+    # 2.8 and the fix worse (issue 13's oracle). restored_sigma_m: noise added to what either
+    # floor brings back (None: none)
+    max_hdop: float | None = None
+    restored_sigma_m: float | None = None
+    # a model-blocked signal is dropped only when its C/N0 confirms it (None: always): a deficit
+    # more than drop_cn0_margin_db beyond the median deficit of the model-clear signals so far
+    drop_cn0_margin_db: float | None = None
+    unconfirmed_sigma_m: float | None = None  # noise added to the unconfirmed (None: kept as they are)
     shadow_above_sigma_m: float = 4.0
     cn0_only_deficit_db: float | None = 8.0
+    cn0_only_where_clear: bool = False  # the C/N0-only rule also in epochs the model blocks nothing in
 
 
 class CityModelNlos:
@@ -189,7 +206,9 @@ class NlosDecider:
         self.frame = frame
         self.lever = np.asarray(lever_arm_m, float)
         fps = list(footprints or [])
-        self.city = city if city is not None else (CityModelNlos(fps, frame) if fps else None)
+        self.city = None
+        if settings.city_model:
+            self.city = city if city is not None else (CityModelNlos(fps, frame) if fps else None)
         self.perception = None
         if settings.lidar and T_body_lidar is not None:
             T = np.asarray(T_body_lidar, float)
@@ -200,6 +219,7 @@ class NlosDecider:
                 seg=settings.segmentation, surf=settings.surfaces)
         self.envelope = envelope if envelope is not None else OnlineCn0Envelope()
         self.learn = isinstance(self.envelope, OnlineCn0Envelope)
+        self._clear_level = RunningMedian()
 
     def decide(self, ep: GnssEpoch, R_enu_body: np.ndarray, t_enu_body_m: np.ndarray,
                lidar_epoch=None, sigma_h_m: float | None = None) -> EpochDecisions:
@@ -264,17 +284,52 @@ class NlosDecider:
         action = np.where(flag, action, LOS).astype("<U13")
         excess = np.where(flag, excess, 0.0)
         var = np.where(flag, var, 0.0)
-        if s.cn0_only_deficit_db is not None and not have_walls and not use_city:  # no geometry at all
+        if s.cn0_only_deficit_db is not None and ((not have_walls and not use_city)
+                                                  or (s.cn0_only_where_clear and not blocked.any())):
+            # no geometry at all, or (the city methods) an epoch where the model blocks nothing:
+            # a model covers part of a city, and away from its buildings the plain rule stays
             weak = (deficit > s.cn0_only_deficit_db) & (action == LOS)
             action[weak], var[weak] = DOWNWEIGHTED, s.nlos.downweight_sigma_m ** 2
         if s.drop_model_blocked != "none" and use_city:
             drop = blocked.copy() if s.drop_model_blocked == "all" else blocked & (action != CORRECTED)
-            drop &= ~_restored(drop, action, deficit, ep.pr_m, s.min_kept)
+            if s.drop_cn0_margin_db is not None:
+                conf = np.nan_to_num(deficit, nan=np.inf) > self._clear_level.value() + s.drop_cn0_margin_db
+                if s.unconfirmed_sigma_m is not None:
+                    un = drop & ~conf & (action == LOS)
+                    action[un], var[un] = DOWNWEIGHTED, s.unconfirmed_sigma_m ** 2
+                drop &= conf
+                self._clear_level.add(deficit[share <= 1.0 - s.robust_share])
+            back = _restored(drop, action, deficit, ep.pr_m, s.min_kept)
+            if s.max_hdop is not None:
+                back |= restored_for_hdop(drop & ~back, action, share, deficit, ep.pr_m, d, ep.system, s.max_hdop)
+            drop &= ~back
+            if s.restored_sigma_m is not None:
+                var[back] += s.restored_sigma_m ** 2
             action[drop], var[drop], excess[drop] = MODEL_BLOCKED, np.inf, 0.0
         if self.learn:
             self.envelope.add(el, ep.cn0_dbhz)
         return EpochDecisions(ep.sat, ep.rec_index, az, el, action, excess, var, geometric, lidar_nlos,
-                              blocked, flag, deficit, edges, shadow)
+                              blocked, flag, deficit, edges, shadow, share if use_city else None, ant_city)
+
+
+class RunningMedian:
+    """Median of the values seen so far, in 0.5 dB bins (causal; 0 before ``min_count``)."""
+
+    def __init__(self, lo: float = -20.0, hi: float = 60.0, step: float = 0.5, min_count: int = 50) -> None:
+        self.lo, self.step, self.min_count = lo, step, min_count
+        self.counts = np.zeros(int(round((hi - lo) / step)) + 1)
+
+    def add(self, x: np.ndarray) -> None:
+        x = np.asarray(x, float)
+        x = x[np.isfinite(x)]
+        i = np.clip(np.round((x - self.lo) / self.step).astype(int), 0, self.counts.size - 1)
+        np.add.at(self.counts, i, 1.0)
+
+    def value(self) -> float:
+        n = self.counts.sum()
+        if n < self.min_count:
+            return 0.0
+        return float(self.lo + self.step * np.searchsorted(np.cumsum(self.counts), 0.5 * n))
 
 
 def _restored(drop: np.ndarray, action: np.ndarray, deficit: np.ndarray, pr_m: np.ndarray, min_kept: int,
@@ -291,6 +346,36 @@ def _restored(drop: np.ndarray, action: np.ndarray, deficit: np.ndarray, pr_m: n
     cand = np.flatnonzero(drop & usable & (np.nan_to_num(deficit, nan=np.inf) <= max_deficit_db))
     cand = cand[np.argsort(np.nan_to_num(deficit[cand], nan=np.inf), kind="stable")][:need]
     out[cand] = True
+    return out
+
+
+def hdop(dir_enu: np.ndarray, system: np.ndarray) -> float:
+    """Horizontal dilution of precision of unit lines of sight ``dir_enu`` (n, 3), ENU, with one
+    receiver clock per constellation in ``system`` (n,); inf where the geometry is singular."""
+    sy = np.unique(system)
+    if len(dir_enu) < 3 + sy.size:
+        return np.inf
+    G = np.column_stack([-np.asarray(dir_enu, float)] + [(system == q).astype(float) for q in sy])
+    N = G.T @ G
+    if np.linalg.cond(N) > 1e12:
+        return np.inf
+    Q = np.linalg.inv(N)
+    return float(np.sqrt(max(Q[0, 0] + Q[1, 1], 0.0)))
+
+
+def restored_for_hdop(drop: np.ndarray, action: np.ndarray, share: np.ndarray, deficit: np.ndarray,
+                       pr_m: np.ndarray, dir_enu: np.ndarray, system: np.ndarray, max_hdop: float) -> np.ndarray:
+    """(n,) bool: dropped signals brought back, least blocked first (then strongest), until the
+    signals kept give an HDOP within ``max_hdop`` at the prediction (or none is left to restore)."""
+    out = np.zeros(drop.size, bool)
+    usable = np.isfinite(pr_m)
+    keep = usable & ~drop & (action != EXCLUDED)
+    cand = np.flatnonzero(drop & usable)
+    cand = cand[np.lexsort((np.nan_to_num(deficit[cand], nan=np.inf), np.round(share[cand], 3)))]
+    for c in cand:
+        if hdop(dir_enu[keep], system[keep]) <= max_hdop:
+            break
+        keep[c] = out[c] = True
     return out
 
 
@@ -340,4 +425,4 @@ def decisions_per_record(records, n_records: int) -> RecordDecisions:
 
 
 __all__ = ["EpochDecisions", "NlosSettings", "NlosDecider", "CityModelNlos", "MODEL_BLOCKED", "RecordDecisions",
-           "decisions_per_record"]
+           "decisions_per_record", "hdop", "restored_for_hdop", "RunningMedian"]

@@ -22,8 +22,11 @@ from .stages import Stages
 log = logging.getLogger("pgnss_graph.run")
 
 #: online methods (causal) and offline ones (they look ahead), as the report states them
-ONLINE = ("fgo_fixed_lag", "fgo_fixed_lag_filter", "fusion_fixed_lag", "fusion_fixed_lag_filter", "ukf")
-OFFLINE = ("fgo_batch", "fgo_batch_raw", "fusion_batch")
+ONLINE = ("fgo_fixed_lag", "fgo_fixed_lag_filter", "fusion_fixed_lag", "fusion_fixed_lag_filter", "ukf",
+          "fgo_city_fixed_lag", "fgo_city_fixed_lag_filter", "wls_city")
+OFFLINE = ("fgo_batch", "fgo_batch_raw", "fusion_batch", "fgo_city_batch")
+#: evaluation only: decisions taken at the true position
+ORACLE = ("wls_city_oracle", "fgo_city_fixed_lag_oracle", "fgo_city_batch_oracle")
 
 
 #: what a run writes into its folder, and clears from a previous run's folder it reuses
@@ -119,6 +122,8 @@ class RunOutputs:
                      "epoch_latency_p95_ms": (round(float(np.nanpercentile(lat, 95)) * 1e3, 3)
                                               if lat is not None and np.isfinite(lat).any() else None),
                      "online": name in ONLINE or name in ("ls", "wls", "dgnss", "wls_nc")}
+            if name in ORACLE:
+                entry["oracle"] = True  # uses the truth: evaluation only
             if lat is not None and np.isfinite(lat).any():
                 entry["epoch_latency_p50_ms"] = round(float(np.nanpercentile(lat, 50)) * 1e3, 3)
             if data.truth is not None:
@@ -146,12 +151,17 @@ class RunOutputs:
                    "complete": not st.errors, "errors": dict(st.errors), "methods": methods_json,
                    "nlos": nlos_block, "pgnss_graph": __version__,
                    "causality": {"online": [n for n in methods_json if methods_json[n]["online"]],
-                                 "offline_look_ahead": [n for n in methods_json if not methods_json[n]["online"]]}}
+                                 "offline_look_ahead": [n for n in methods_json if not methods_json[n]["online"]
+                                                        and n not in ORACLE],
+                                 "oracle_uses_truth": [n for n in methods_json if n in ORACLE]}}
         if table2:
             metrics["nlos_epochs"] = table2
         cov = self._coverage(matched)
         if cov:
             metrics["city_model_coverage"] = cov
+        city = self._city(metrics)
+        if city:
+            metrics["city"] = city
         self.matched = matched
         fusion_block, fusion_plots = self._fusion()
         if fusion_block:
@@ -162,6 +172,8 @@ class RunOutputs:
             plots = self._plots(matched)
         if self.cfg.plots and "fgo" in st.navigators and st.navigators["fgo"].lidar is not None:
             plots += self._skyplots()
+        if self.cfg.plots and "city" in st.navigators:
+            plots += self._city_skyplots(st.navigators["city"])
         plots += fusion_plots
         from ..evaluation.report import write_report
 
@@ -249,6 +261,74 @@ class RunOutputs:
             truth = tn[v.rec_index] if tn is not None else None
             out.append(skyplot(v, self.plots_dir / f"skyplot_epoch{r.k:04d}.png",
                                f"{self.data.name}: epoch {r.k}, top edges and decisions (at the prediction)", truth))
+        return out
+
+    #: each city method, the plain method it is measured against
+    CITY_PAIRS = (("wls_city", "wls"), ("fgo_city_fixed_lag", "fgo_fixed_lag"), ("fgo_city_batch", "fgo_batch"))
+
+    def _city(self, metrics: dict) -> dict:
+        """The city methods against their plain methods and their oracles (2D mean, whole drive
+        and inside / outside the model's coverage): ratio city / plain, and the share of the
+        oracle's gain reached, (plain - city) / (plain - oracle); with the city navigator's
+        decisions counted."""
+        nav = self.st.navigators.get("city")
+        methods = metrics["methods"]
+        cov = metrics.get("city_model_coverage", {})
+        out: dict = {"pairs": {}}
+        for c, p in self.CITY_PAIRS:
+            if c not in methods or p not in methods:
+                continue
+            row = {}
+            parts = (("all", methods), ("inside", cov.get("inside", {})), ("outside", cov.get("outside", {})))
+            for part, table in parts:
+                if c not in table or p not in table:
+                    continue
+                vc, vp = table[c].get("h_mean_m"), table[p].get("h_mean_m")
+                vo = table.get(c + "_oracle", {}).get("h_mean_m")
+                e = {"plain_m": vp, "city_m": vc, "oracle_m": vo}
+                if vc is not None and vp:
+                    e["ratio"] = _round(vc / vp)
+                    if vo is not None and abs(vp - vo) > 1e-6:
+                        e["share_of_oracle_gain"] = _round((vp - vc) / (vp - vo))
+                row[part] = e
+            out["pairs"][c] = {"plain": p, **row}
+        if nav is not None:
+            acts = [r.decisions.action for r in nav.records if r.decisions is not None and r.decisions.sat.size]
+            a = np.concatenate(acts) if acts else np.zeros(0, str)
+            out["decisions"] = {"signals": int(a.size), "excluded": int(np.sum(a == "model_blocked")),
+                                "downweighted_unconfirmed": int(np.sum(a == "downweighted")),
+                                "corrected": int(np.sum(a == "corrected")),
+                                "overlaps_drive": bool(self.st.city_model_overlaps())}
+        return out if out["pairs"] else {}
+
+    def _city_skyplots(self, nav, radius_m: float = 150.0) -> list[Path]:
+        """Skyplots of the city navigator's busiest epochs: the model's building top edges
+        (walls within ``radius_m``) from the antenna it cast from, each satellite's decision."""
+        import dataclasses
+
+        from ..evaluation.plots import skyplot
+        from ..perception.skyplot import top_edges
+
+        city = nav.decider.city
+        recs = [r for r in nav.records if r.decisions is not None and r.decisions.antenna_enu_m is not None
+                and r.decisions.sat.size]
+        if city is None or not recs or not self.cfg.perception.skyplots:
+            return []
+        self.plots_dir.mkdir(exist_ok=True)
+        order = sorted(recs, key=lambda r: (-int(np.sum(r.decisions.action != "los")), r.k))
+        w = city.walls
+        out = []
+        for r in sorted(order[: self.cfg.perception.skyplots], key=lambda r: r.k):
+            v = r.decisions
+            a = np.asarray(v.antenna_enu_m, float)
+            mid = 0.5 * (w.p0 + w.p1)
+            near = np.hypot(*(mid - a[:2]).T) <= radius_m
+            walls = dataclasses.replace(w, **{f.name: getattr(w, f.name)[near] for f in dataclasses.fields(w)})
+            n_out = int(np.sum(v.action != "los"))
+            out.append(skyplot(dataclasses.replace(v, edges=top_edges(walls, a)),
+                               self.plots_dir / f"city_skyplot_epoch{r.k:04d}.png",
+                               f"{self.data.name}: epoch {r.k}, city model top edges, {n_out} signals "
+                               "not LOS (at the prediction)"))
         return out
 
     # -- fusion ---------------------------------------------------------------------------------
@@ -411,4 +491,4 @@ def _reasons(priors: dict) -> dict[str, int]:
     return dict(sorted(out.items(), key=lambda x: -x[1]))
 
 
-__all__ = ["RunOutputs", "ONLINE", "OFFLINE", "check_run_folder", "prepare_run_folder", "is_run_folder"]
+__all__ = ["RunOutputs", "ONLINE", "OFFLINE", "ORACLE", "check_run_folder", "prepare_run_folder", "is_run_folder"]

@@ -2,7 +2,9 @@
 
     data set -> snapshot (ls, wls, dgnss) -> GNSS events -> LiDAR pass
              -> navigators (fgo_fixed_lag, fusion_fixed_lag, ukf; causal) -> wls_nc
-             -> batches (fgo_batch, fusion_batch; offline) -> run folder
+             -> batches (fgo_batch, fusion_batch; offline)
+             -> city methods (fgo_city_fixed_lag, wls_city, fgo_city_batch; their oracles)
+             -> run folder
 
 A method that fails is reported, the others still run, and the run is marked incomplete (exit
 code 1).
@@ -22,6 +24,7 @@ from ..evaluation.metrics import ErrorStats
 from ..io.solution_files import atomic_write
 from .dataset import Dataset, Progress, load_dataset
 from .outputs import RunOutputs, check_run_folder, prepare_run_folder
+from ..methods import CITY_METHODS
 from .stages import FUSION, NEEDS_WLS, SNAPSHOT, Stages
 
 log = logging.getLogger("pgnss_graph.run")
@@ -99,6 +102,19 @@ class RunPipeline:
                     self._try(st, ["ukf"], lambda: {"ukf": st.ukf().trajectory()})
                 if Method.FUSION_BATCH in want:
                     self._try(st, ["fusion_batch"], lambda: {"fusion_batch": st.batch("fusion")})
+        city = [m for m in CITY_METHODS if m in want]
+        if city:
+            names = [m.value for m in city]
+            # a model without a building near the drive: a warning, and the city methods equal the plain ones
+            if self._try(st, names, lambda: st.city_model_overlaps() and {} or {}) is not None:
+                if Method.FGO_CITY_FIXED_LAG in want:
+                    self._try(st, ["fgo_city_fixed_lag"], lambda: self._online(st, "city"))
+                if Method.WLS_CITY in want:
+                    self._try(st, ["wls_city"], lambda: {"wls_city": st.wls_city()})
+                if Method.FGO_CITY_BATCH in want:
+                    self._try(st, ["fgo_city_batch"], lambda: {"fgo_city_batch": st.batch("city")})
+                if cfg.city.oracle and data.truth is not None:
+                    self._try(st, [n + "_oracle" for n in names], st.city_oracle)
         self.progress("writing the run folder", 0.0)
         outputs = RunOutputs(st, self.out)
         stats, metrics = outputs.write()
@@ -112,19 +128,21 @@ class RunPipeline:
         return {nav.name: nav.trajectory(smoothed=True), nav.name + "_filter": nav.trajectory(smoothed=False)}
 
     @staticmethod
-    def _try(st: Stages, names: list[str], work) -> None:
-        """Run a stage; its results join the run, its failure is recorded against ``names``."""
+    def _try(st: Stages, names: list[str], work):
+        """Run a stage; its results join the run, its failure is recorded against ``names``
+        (then None is returned, else what the stage returned)."""
         if any(n in st.errors for n in names):
-            return
+            return None
         try:
             out = work()
         except (SolverError, PgnssError) as exc:
             for n in names:
                 st.errors.setdefault(n, str(exc))
             log.error("%s: %s", ", ".join(names), exc)
-            return
+            return None
         if isinstance(out, dict):
             st.results.update(out)
+        return out
 
 
 __all__ = ["RunPipeline", "RunResult"]

@@ -11,6 +11,10 @@ online             the navigators: ``fgo_fixed_lag`` (GNSS factors, LiDAR NLOS d
                    ``ukf`` (the reference filter on the fusion's front end); causal
 snapshot NLOS      ``wls_nc``: the snapshot solver with the ``fgo_fixed_lag`` navigator's
                    decisions (each made at that epoch's predicted pose)
+city               ``fgo_city_fixed_lag`` (GNSS factors, the city model's ray-cast decisions
+                   at the prediction, no LiDAR), ``wls_city`` (the snapshot solver with them),
+                   ``fgo_city_batch``; with a truth, each also with the decisions taken at the
+                   true position (``<method>_oracle``, evaluation only)
 offline            ``fgo_batch``, ``fusion_batch``: batch solves on a navigator's records,
                    re-deciding at the smoothed poses (they look ahead)
 =================  ==========================================================================
@@ -32,6 +36,7 @@ import numpy as np
 
 from .. import __version__
 from ..config import Method, RunConfig
+from ..methods import CITY_METHODS
 from ..errors import PgnssError
 from ..estimators.batch import solve_batch
 from ..estimators.settings import PseudorangeMode
@@ -51,7 +56,7 @@ log = logging.getLogger("pgnss_graph.run")
 
 SNAPSHOT = (Method.LS, Method.WLS, Method.DGNSS)
 NEEDS_WLS = (Method.WLS_NC, Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.FUSION_BATCH,
-             Method.FUSION_FIXED_LAG, Method.UKF)
+             Method.FUSION_FIXED_LAG, Method.UKF) + CITY_METHODS
 FUSION = (Method.FUSION_BATCH, Method.FUSION_FIXED_LAG, Method.UKF)
 
 
@@ -208,11 +213,37 @@ class Stages:
         return self.cfg.graph.model_copy(update={"pseudorange_mode": mode})
 
     def navigator_settings(self, kind: str) -> NavigatorSettings:
+        """Settings of the ``fgo``, ``city`` or ``fusion`` navigator. ``fgo`` uses the city model
+        only to complete its LiDAR: without LiDAR it is GNSS alone, what the city methods are
+        measured against."""
         cfg = self.cfg
         opts = cfg.navigator.model_dump()
         if kind == "fusion":
             return NavigatorSettings.fusion_of(self.fusion_graph_settings(), cfg.perception, cfg.fusion, **opts)
-        return NavigatorSettings.gnss(cfg.graph, cfg.perception, **opts)
+        if kind == "city":
+            return NavigatorSettings.city_of(cfg.graph, cfg.perception, cfg.city,
+                                             city_model_nlos=self.city_model_overlaps(), **opts)
+        return NavigatorSettings.gnss(cfg.graph, cfg.perception, city_model_nlos=self.perception_on_safe(), **opts)
+
+    def city_model_overlaps(self, radius_m: float = 100.0) -> bool:
+        """Whether any snapshot fix lies within ``radius_m`` of a modelled building (else a
+        warning, once: the city methods then equal the plain ones). Raises without a model."""
+        d = self.data
+        if not d.footprints:
+            raise PgnssError("no city model in this dataset (the city methods need dataset.city_model)")
+        if not hasattr(self, "_overlap"):
+            from ..evaluation.coverage import near_buildings
+
+            w = self.wls()
+            ok = w.available & np.isfinite(w.pos_ecef_m).all(axis=1)
+            self.gnss()  # the frame
+            xy = d.frame.to_enu(w.pos_ecef_m[ok])[:, :2] if ok.any() else np.zeros((0, 2))
+            self._overlap = bool(near_buildings(xy, d.footprints, radius_m).any())
+            if not self._overlap:
+                log.warning("%s: the city model does not overlap the drive (no snapshot fix within %.0f m of "
+                            "its %d buildings); the city methods equal the plain ones",
+                            self.cfg.dataset.city_model or "the city model", radius_m, len(d.footprints))
+        return self._overlap
 
     def _events(self, lidar: RecordedLidar | None, imu: bool = True):
         return replay(self.gnss().events, lidar.events() if lidar is not None else None,
@@ -226,9 +257,11 @@ class Stages:
         d = self.data
         s = self.navigator_settings(kind)
         lidar = None
-        if kind == "fusion" or self.perception_on():
+        if kind == "fusion" or (kind == "fgo" and self.perception_on()):
             lidar = RecordedLidar(self.recording(), d.T_body_lidar, self.cfg.fusion.odometry)
-        name = "fusion_fixed_lag" if kind == "fusion" else "fgo_fixed_lag"
+        name = {"fusion": "fusion_fixed_lag", "city": "fgo_city_fixed_lag"}.get(kind, "fgo_fixed_lag")
+        if kind == "city":
+            lidar = None
         nav = Navigator(s, d.platform(g.systems), d.footprints, lidar, name)
         self.progress(name, 0.0)
         nav.run(self._events(lidar), progress=lambda x: self.progress(name, x), n_expected=len(g.events))
@@ -252,38 +285,81 @@ class Stages:
     def wls_nc(self) -> Trajectory:
         if not self.perception_on():
             raise PgnssError("no LiDAR in this dataset (perception needs a bag)")
+        return self.snapshot_with(self.navigator("fgo"), "wls_nc", self.cfg.perception.wls_nc_restore)
+
+    def wls_city(self) -> Trajectory:
+        return self.snapshot_with(self.navigator("city"), "wls_city", model_blocked_only=True)
+
+    def snapshot_with(self, nav, name: str, restore: bool = True, model_blocked_only: bool = False) -> Trajectory:
+        """The snapshot WLS with a navigator's per-epoch decisions (each made at that epoch's
+        prediction); ``restore``: epochs the exclusions would lose get their strongest excluded
+        signals back, down-weighted (``perception.wls_nc_restore``); ``model_blocked_only``: only
+        the decisions on signals the city model blocks (the navigator's C/N0-only down-weighting
+        is the graph's, not the snapshot's: where the model blocks nothing, ``wls_city`` is ``wls``)."""
         from ..perception.nlos import NlosConfig
         from ..perception.wls_nc import restore_for_geometry
 
-        nav = self.navigator("fgo")
         t0 = time.perf_counter()
-        g = self.gnss()
-        rc = g.rover
+        rc = self.gnss().rover
         excess = np.zeros(rc.pr_m.size)
         var = np.zeros(rc.pr_m.size)
         for r in nav.records:
-            if r.decisions is not None:
-                excess[r.decisions.rec_index] = r.decisions.excess_m
-                var[r.decisions.rec_index] = r.decisions.extra_var_m2
+            d = r.decisions
+            if d is not None:
+                m = d.model_blocked if model_blocked_only else np.ones(d.sat.size, bool)
+                excess[d.rec_index[m]] = d.excess_m[m]
+                var[d.rec_index[m]] = d.extra_var_m2[m]
         scfg = self.spp_config("wls")
         wls = self.wls()
-        if self.cfg.perception.wls_nc_restore:
+        if restore:
             var = restore_for_geometry(rc, var, wls.clock_systems, NlosConfig().downweight_sigma_m,
                                        wls.pos_ecef_m, scfg.max_gdop, scfg.elev_mask_deg)
         extra = np.where(np.isfinite(var), excess, np.nan)
         sol = solve_snapshot(rc, scfg, self.data.nav, x0_ecef_m=self.data.rover.header.approx_pos_ecef_m,
-                             extra_m=extra, var_extra_m2=np.where(np.isfinite(var), var, 0.0), method="wls_nc")
-        return snapshot_trajectory(sol, "wls_nc", time.perf_counter() - t0 + float(np.sum(nav.front_end_s)))
+                             extra_m=extra, var_extra_m2=np.where(np.isfinite(var), var, 0.0), method=name)
+        return snapshot_trajectory(sol, name, time.perf_counter() - t0 + float(np.sum(nav.front_end_s)))
+
+    # -- the city methods with the decisions at the true position (evaluation only) ----------
+    def city_oracle(self) -> dict[str, Trajectory]:
+        """``<city method>_oracle``: each city method with its decisions taken at the true
+        antenna position (no uncertainty), the same rules and floors; uses the truth, so it is
+        evaluation only: how much of the possible gain the causal decisions reach."""
+        from ..evaluation.oracle import TruthDecider
+
+        d = self.data
+        if d.truth is None:
+            raise PgnssError("no truth in this dataset (the oracle decides at the true position)")
+        g = self.gnss()
+        s = self.navigator_settings("city")
+        nav = Navigator(s, d.platform(g.systems), d.footprints, None, "fgo_city_fixed_lag_oracle")
+        nav.decider = TruthDecider(nav.decider, d.truth, d.frame)
+        self.progress(nav.name, 0.0)
+        nav.run(self._events(None), progress=lambda x: self.progress(nav.name, x), n_expected=len(g.events))
+        want = set(self.cfg.methods)
+        out = {}
+        if Method.FGO_CITY_FIXED_LAG in want:
+            out[nav.name] = nav.trajectory(smoothed=True)
+        if Method.WLS_CITY in want:
+            out["wls_city_oracle"] = self.snapshot_with(nav, "wls_city_oracle", model_blocked_only=True)
+        if Method.FGO_CITY_BATCH in want:
+            out["fgo_city_batch_oracle"] = OfflineBatch(nav, "fgo_city_batch_oracle").solve(d.footprints, passes=0)
+        for t in out.values():
+            t.info["oracle"] = True
+        return out
 
     # -- offline ----------------------------------------------------------------------------
     def batch(self, kind: str) -> Trajectory:
         nav = self.navigator(kind)
-        name = "fusion_batch" if kind == "fusion" else "fgo_batch"
+        name = {"fusion": "fusion_batch", "city": "fgo_city_batch"}.get(kind, "fgo_batch")
         self.progress(name, 0.0)
         b = OfflineBatch(nav, name)
         if kind == "fusion":
             est = b.solve(nav.footprints, passes=self.cfg.fusion.batch_passes, redecide=True, rematch=True,
                           progress=lambda x: self.progress(name, x))
+        elif kind == "city":
+            # one solve on the navigator's causal decisions: re-deciding at the smoothed poses as
+            # if they were exact was worse (hk-tst-20210517 M8T, inside coverage: 3.22 vs 3.01 m)
+            est = b.solve(nav.footprints, passes=0, progress=lambda x: self.progress(name, x))
         else:
             est = b.solve(nav.footprints, passes=self.cfg.graph.batch_passes if nav.lidar is not None else 0,
                           redecide=True,
