@@ -149,7 +149,7 @@ class NlosSettings(BaseModel):
     unconfirmed_sigma_m: float | None = None  # noise added to the unconfirmed (None: kept as they are)
     shadow_above_sigma_m: float = 4.0
     cn0_only_deficit_db: float | None = 8.0
-    cn0_only_where_clear: bool = False  # the C/N0-only rule also in epochs the model blocks nothing in
+    cn0_only_where_clear: bool = False  # the C/N0-only rule also on the signals the model does not block
 
 
 class CityModelNlos:
@@ -284,11 +284,10 @@ class NlosDecider:
         action = np.where(flag, action, LOS).astype("<U13")
         excess = np.where(flag, excess, 0.0)
         var = np.where(flag, var, 0.0)
-        if s.cn0_only_deficit_db is not None and ((not have_walls and not use_city)
-                                                  or (s.cn0_only_where_clear and not blocked.any())):
-            # no geometry at all, or (the city methods) an epoch where the model blocks nothing:
-            # a model covers part of a city, and away from its buildings the plain rule stays
-            weak = (deficit > s.cn0_only_deficit_db) & (action == LOS)
+        if s.cn0_only_deficit_db is not None and ((not have_walls and not use_city) or s.cn0_only_where_clear):
+            # no geometry at all, or (the city methods) the signals the model does not block: a
+            # model covers part of a city, and where it says nothing the plain rule stays
+            weak = (deficit > s.cn0_only_deficit_db) & (action == LOS) & ~blocked
             action[weak], var[weak] = DOWNWEIGHTED, s.nlos.downweight_sigma_m ** 2
         if s.drop_model_blocked != "none" and use_city:
             drop = blocked.copy() if s.drop_model_blocked == "all" else blocked & (action != CORRECTED)

@@ -315,7 +315,8 @@ class RunOutputs:
         if city is None or not recs or not self.cfg.perception.skyplots:
             return []
         self.plots_dir.mkdir(exist_ok=True)
-        order = sorted(recs, key=lambda r: (-int(np.sum(r.decisions.action != "los")), r.k))
+        # the epochs where the model blocks most signals
+        order = sorted(recs, key=lambda r: (-int(np.sum(r.decisions.model_blocked)), r.k))
         w = city.walls
         out = []
         for r in sorted(order[: self.cfg.perception.skyplots], key=lambda r: r.k):
@@ -324,11 +325,11 @@ class RunOutputs:
             mid = 0.5 * (w.p0 + w.p1)
             near = np.hypot(*(mid - a[:2]).T) <= radius_m
             walls = dataclasses.replace(w, **{f.name: getattr(w, f.name)[near] for f in dataclasses.fields(w)})
-            n_out = int(np.sum(v.action != "los"))
+            n_b = int(np.sum(v.model_blocked))
             out.append(skyplot(dataclasses.replace(v, edges=top_edges(walls, a)),
                                self.plots_dir / f"city_skyplot_epoch{r.k:04d}.png",
-                               f"{self.data.name}: epoch {r.k}, city model top edges, {n_out} signals "
-                               "not LOS (at the prediction)"))
+                               f"{self.data.name}: epoch {r.k}\ncity model top edges (from the prediction), "
+                               f"{n_b} signals blocked"))
         return out
 
     # -- fusion ---------------------------------------------------------------------------------

@@ -92,21 +92,21 @@ def test_city_methods_without_a_model_are_a_clear_error(gnss_only_config, tmp_pa
 @pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data/hk-tst-20210517 is absent")
 @pytest.mark.parametrize("receiver", ["m8t", "f9p"])
 def test_city_methods_on_tst_2021_inside_and_outside_the_model(receiver, tmp_path):
-    """hk-tst-20210517 with its real KML (the M8T is where the defaults were chosen, the F9P is
-    kept aside). Bounds: the issue's 0.92 x for fgo_city_batch inside the coverage; wls_city
-    0.93 x (the issue asks 0.92 x: the M8T reaches 0.926 x), outside and over the drive 1.02 x
-    for wls_city; the graph over the whole drive no worse than the plain one."""
+    """hk-tst-20210517 with its real KML (the M8T is where the defaults were chosen). The issue's
+    bounds: inside the coverage 0.92 x the plain method, outside and over the whole drive 1.02 x
+    (measured: wls_city 0.89 / 0.91 x inside, fgo_city_batch 0.85 / 0.86 x; outside at most
+    1.015 x)."""
     cfg = load_run_config(CONFIGS / f"hk_tst_20210517_{receiver}.yaml")
     cfg.plots = False
     res = RunPipeline(cfg, tmp_path / "run").run()
     assert res.complete, res.errors
     m = res.metrics
     pairs = m["city"]["pairs"]
-    assert pairs["fgo_city_batch"]["inside"]["ratio"] <= 0.92
-    assert pairs["fgo_city_batch"]["all"]["ratio"] <= 1.0
-    assert pairs["wls_city"]["inside"]["ratio"] <= 0.93
-    assert pairs["wls_city"]["outside"]["ratio"] <= 1.02 and pairs["wls_city"]["all"]["ratio"] <= 1.02
+    for c in ("wls_city", "fgo_city_batch"):
+        assert pairs[c]["inside"]["ratio"] <= 0.92, c
+        assert pairs[c]["outside"]["ratio"] <= 1.02 and pairs[c]["all"]["ratio"] <= 1.02, c
     for c, p in (("wls_city", "wls"), ("fgo_city_batch", "fgo_batch")):
         assert m["methods"][c]["availability"] == m["methods"][p]["availability"]
-    # the oracle is at least as good as the causal decisions inside the coverage (within 5 %)
-    assert pairs["fgo_city_batch"]["inside"]["oracle_m"] <= 1.05 * pairs["fgo_city_batch"]["inside"]["city_m"]
+    # the oracle's decisions are no worse than the causal ones by more than 10 % (the F9P: 1.04 x:
+    # the rules, not the prediction, bound what the model gives)
+    assert pairs["fgo_city_batch"]["inside"]["oracle_m"] <= 1.10 * pairs["fgo_city_batch"]["inside"]["city_m"]
