@@ -105,8 +105,9 @@ class RunPipeline:
         city = [m for m in CITY_METHODS if m in want]
         if city:
             names = [m.value for m in city]
-            # a model without a building near the drive: a warning, and the city methods equal the plain ones
-            if self._try(st, names, lambda: st.city_model_overlaps() and {} or {}) is not None:
+            # no model: an error against them; a model away from the drive: a warning, and they
+            # equal the plain methods
+            if self._try(st, names, st.city_model_overlaps) is not None:
                 if Method.FGO_CITY_FIXED_LAG in want:
                     self._try(st, ["fgo_city_fixed_lag"], lambda: self._online(st, "city"))
                 if Method.WLS_CITY in want:
