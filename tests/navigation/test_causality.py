@@ -151,3 +151,35 @@ def test_the_offline_batch_does_look_ahead(runs):
     ia, ib = _before(ta, t_cut), _before(tb, t_cut)
     i, j = [ia[t] for t in ib], [ib[t] for t in ib]
     assert np.linalg.norm(ta.pos_ecef_m[i] - tb.pos_ecef_m[j], axis=1).max() > 0.01
+
+
+def test_city_model_methods_are_causal(drive, tmp_path):
+    """The city methods (issue 13; GNSS and the city model, no LiDAR) on the cut files: the
+    zero-delay graph, ``wls_city`` and the navigator's decisions (and its running C/N0 level)
+    before T do not move."""
+    full, cut, t_cut = drive
+
+    def city_only(cfg: RunConfig) -> RunConfig:
+        ds = cfg.dataset.model_copy(update={"lidar": None, "T_body_lidar": None})
+        return cfg.model_copy(update={"dataset": ds, "methods": [Method.FGO_CITY_FIXED_LAG, Method.WLS_CITY]})
+
+    a = pg.run(city_only(_rinex_config(full, "full", [])), tmp_path / "full")
+    b = pg.run(city_only(_rinex_config(cut, "cut", [])), tmp_path / "cut")
+    assert a.complete and b.complete, (a.errors, b.errors)
+    for name in ("fgo_city_fixed_lag_filter", "wls_city"):
+        ta, tb = a.trajectories[name], b.trajectories[name]
+        ia, ib = _before(ta, t_cut), _before(tb, t_cut)
+        assert len(ib) >= 10 and set(ib) <= set(ia)
+        i, j = [ia[t] for t in ib], [ib[t] for t in ib]
+        ok = ta.available[i]
+        assert np.array_equal(ok, tb.available[j])
+        assert np.abs(ta.pos_ecef_m[i][ok] - tb.pos_ecef_m[j][ok]).max() <= 1e-3, name
+    ra = {round(r.epoch.t_s, 3): r for r in a.stages.navigators["city"].records}
+    rb = [r for r in b.stages.navigators["city"].records if r.epoch.t_s < t_cut]
+    assert len(rb) >= 10
+    assert sum(int(np.sum(r.decisions.model_blocked)) for r in rb if r.decisions is not None) > 0
+    for r in rb:
+        da, db = ra[round(r.epoch.t_s, 3)].decisions, r.decisions
+        assert (da is None) == (db is None)
+        if da is not None:
+            assert np.array_equal(da.action, db.action)
