@@ -260,12 +260,17 @@ class Stages:
         if kind == "fusion" or (kind == "fgo" and self.perception_on()):
             lidar = RecordedLidar(self.recording(), d.T_body_lidar, self.cfg.fusion.odometry)
         name = {"fusion": "fusion_fixed_lag", "city": "fgo_city_fixed_lag"}.get(kind, "fgo_fixed_lag")
-        if kind == "city":
-            lidar = None
-        nav = Navigator(s, d.platform(g.systems), d.footprints, lidar, name)
-        self.progress(name, 0.0)
-        nav.run(self._events(lidar), progress=lambda x: self.progress(name, x), n_expected=len(g.events))
-        self.navigators[kind] = nav
+        self.navigators[kind] = self._run(Navigator(s, d.platform(g.systems), d.footprints, lidar, name))
+        return self.navigators[kind]
+
+    def _run(self, nav, wrap_decider=None):
+        """``nav`` (a navigator or the UKF) over the whole data set, with its progress;
+        ``wrap_decider``: what its NLOS decider is replaced with first (the oracle)."""
+        if wrap_decider is not None:
+            nav.decider = wrap_decider(nav.decider)
+        self.progress(nav.name, 0.0)
+        nav.run(self._events(nav.lidar), progress=lambda x: self.progress(nav.name, x),
+                n_expected=len(self.gnss().events))
         return nav
 
     def ukf(self) -> UkfNavigator:
@@ -274,12 +279,9 @@ class Stages:
         lidar = RecordedLidar(self.recording(), d.T_body_lidar, self.cfg.fusion.odometry)
         if d.imu() is None:
             log.warning("ukf: no IMU; constant-velocity prediction")
-        u = UkfNavigator(self.cfg.ukf, self.navigator_settings("fusion"), d.platform(g.systems), d.footprints,
-                         lidar, "ukf")
-        self.progress("ukf", 0.0)
-        u.run(self._events(lidar), progress=lambda x: self.progress("ukf", x), n_expected=len(g.events))
-        self.navigators["ukf"] = u
-        return u
+        self.navigators["ukf"] = self._run(UkfNavigator(self.cfg.ukf, self.navigator_settings("fusion"),
+                                                        d.platform(g.systems), d.footprints, lidar, "ukf"))
+        return self.navigators["ukf"]
 
     # -- snapshot with the navigator's decisions --------------------------------------------
     def wls_nc(self) -> Trajectory:
@@ -329,12 +331,9 @@ class Stages:
         d = self.data
         if d.truth is None:
             raise PgnssError("no truth in this dataset (the oracle decides at the true position)")
-        g = self.gnss()
-        s = self.navigator_settings("city")
-        nav = Navigator(s, d.platform(g.systems), d.footprints, None, "fgo_city_fixed_lag_oracle")
-        nav.decider = TruthDecider(nav.decider, d.truth, d.frame)
-        self.progress(nav.name, 0.0)
-        nav.run(self._events(None), progress=lambda x: self.progress(nav.name, x), n_expected=len(g.events))
+        nav = Navigator(self.navigator_settings("city"), d.platform(self.gnss().systems), d.footprints, None,
+                        "fgo_city_fixed_lag_oracle")
+        self._run(nav, lambda dec: TruthDecider(dec, d.truth, d.frame))
         want = set(self.cfg.methods)
         out = {}
         if Method.FGO_CITY_FIXED_LAG in want:
