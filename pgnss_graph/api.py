@@ -123,11 +123,12 @@ def load_dataset(config: str | Path | RunConfig | None = None) -> LoadedDataset:
 
 
 def navigator_settings(ds: LoadedDataset, kind: str = "fusion") -> NavigatorSettings:
-    """The settings of the ``'gnss'`` (``fgo_fixed_lag``) or ``'fusion'`` (``fusion_fixed_lag``)
-    navigator from the data set's configuration."""
-    if kind not in ("gnss", "fusion"):
-        raise ValueError(f"kind must be 'gnss' or 'fusion', not {kind!r}")
-    return ds._stages.navigator_settings("fusion" if kind == "fusion" else "fgo")
+    """The settings of the ``'gnss'`` (``fgo_fixed_lag``), ``'city'`` (``fgo_city_fixed_lag``: the
+    city model's decisions, no LiDAR) or ``'fusion'`` (``fusion_fixed_lag``) navigator from the
+    data set's configuration."""
+    if kind not in ("gnss", "city", "fusion"):
+        raise ValueError(f"kind must be 'gnss', 'city' or 'fusion', not {kind!r}")
+    return ds._stages.navigator_settings({"gnss": "fgo"}.get(kind, kind))
 
 
 def navigator(ds: LoadedDataset, kind: str = "fusion", settings: NavigatorSettings | None = None,
@@ -136,14 +137,14 @@ def navigator(ds: LoadedDataset, kind: str = "fusion", settings: NavigatorSettin
     :class:`LiveLidar` (default, computing everything from the frames it is pushed), the data
     set's :meth:`~LoadedDataset.recorded_lidar`, or False for none."""
     s = settings or navigator_settings(ds, kind)
-    if lidar is False:
+    if lidar is False or kind == "city":
         lidar = None
     elif lidar is None and ds.has_lidar and (kind == "fusion" or s.lidar_nlos):
         f = ds.config.fusion
         # the GNSS navigator needs walls only: no odometry, no scans
         lidar = LiveLidar(ds.data.T_body_lidar, f.odometry, LidarProducts(walls=s.lidar_nlos, scan=kind == "fusion"),
                           f.features, odometry=kind == "fusion")
-    name = "fusion_fixed_lag" if kind == "fusion" else "fgo_fixed_lag"
+    name = {"fusion": "fusion_fixed_lag", "city": "fgo_city_fixed_lag"}.get(kind, "fgo_fixed_lag")
     return Navigator(s, ds.platform(), ds.footprints, lidar, name)
 
 

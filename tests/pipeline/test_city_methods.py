@@ -67,6 +67,19 @@ def test_city_methods_run_with_oracles_report_and_skyplots(gnss_only_config, tmp
     assert all(r.decisions is None or not (r.decisions.action == "model_blocked").any() for r in fgo.records)
 
 
+def test_the_public_api_runs_the_city_navigator_as_the_run_does(gnss_only_config):
+    ds = pg.load_dataset(gnss_only_config)
+    nav = pg.navigator(ds, "city")
+    assert nav.name == "fgo_city_fixed_lag" and nav.lidar is None and nav.decider.city is not None
+    for ev in ds.events(lidar=False):
+        nav.push(ev)
+    nav.finish()
+    ref = ds._stages.navigator("city").trajectory()
+    np.testing.assert_allclose(nav.trajectory().pos_ecef_m, ref.pos_ecef_m, atol=1e-6)
+    with pytest.raises(ValueError, match="'gnss', 'city' or 'fusion'"):
+        pg.navigator_settings(ds, "lidar")
+
+
 def test_a_model_away_from_the_drive_warns_and_changes_nothing(gnss_only_config, caplog):
     ds = pg.load_dataset(gnss_only_config)
     ds.data.footprints = [Footprint(f.xy_m + 20_000.0, f.base_m, f.top_m, f.ident) for f in ds.data.footprints]
