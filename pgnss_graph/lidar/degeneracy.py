@@ -23,6 +23,18 @@ The information is kept per point (``H / n``), so its translation block has trac
 normals): a well-spread street scene has translation eigenvalues near 1/3 each, a corridor one
 near 0. Its scale as a covariance (the per-point noise and the correlation between neighbouring
 points) is a setting (``OdometrySettings.information_sigma_m``), not a claim of independence.
+
+Which directions are free (:meth:`RegistrationConstraint.weak_directions`): those whose
+information is a small share of the strongest (``degenerate_below``), or is worth fewer than
+``min_support`` planar points (the per-point eigenvalue times the number of planar points). The
+share alone misses a sparse scene: KISS-ICP frames of the 16-beam open area reach shares of
+0.05-0.25 from a few parked cars and trees (at most 12.7 points' worth), and along those
+directions KISS-ICP's frame-to-frame error was 15-19 % of the motion; frames of the 16-beam and
+32-beam canyons have at least 48 and 120 points' worth (errors 2-4 % of the motion), the real
+KITTI scans 71-87 at shares of only 0.23-0.30. Along a free direction KISS-ICP's error is not
+noise that averages out over an interval's frames but a share of the motion, the same from frame
+to frame (the corridor: 100 %, it stands still), so a free direction carries no information
+(``free_sigma_m``), as solution remapping treats it (Zhang, Kaess & Singh 2016).
 """
 
 from __future__ import annotations
@@ -41,7 +53,7 @@ class RegistrationConstraint:
     ----------
     information_6x6 : (6, 6) mean point-to-plane information per planar point, tangent order
         [rot (rad), trans (m)], LiDAR frame; translation block trace 1
-    n_planar : planar points that contributed
+    n_planar : planar points that contributed (negative: unknown)
     """
 
     information_6x6: np.ndarray
@@ -60,23 +72,40 @@ class RegistrationConstraint:
         ev = self.translation_eigenvalues
         return float(max(ev[0], 0.0) / ev[-1]) if ev[-1] > 0 else 0.0
 
+    def weak_directions(self, degenerate_below: float = 0.0, min_support: float = 0.0) -> np.ndarray:
+        """(3, f) orthonormal translation directions (LiDAR frame) the scan does not constrain:
+        eigenvectors of the translation information (once the rotation is estimated with it)
+        below ``degenerate_below`` times the strongest, or worth fewer than ``min_support``
+        planar points (eigenvalue per point times ``n_planar``; not tested when ``n_planar`` is
+        negative: unknown). (3, 0) when none."""
+        w, V = np.linalg.eigh(translation_information(self.information_6x6))
+        if w.max() <= 0:
+            return np.eye(3)  # no planar point: nothing constrained
+        weak = np.zeros(3, bool)
+        if degenerate_below > 0:
+            weak |= w < degenerate_below * w.max()
+        if min_support > 0 and self.n_planar >= 0:
+            weak |= np.maximum(w, 0.0) * self.n_planar < min_support
+        return V[:, weak]
+
     def covariance_6x6(self, sigma_m: float, max_sigma_m: float, max_sigma_rad: float,
-                       degenerate_below: float = 0.0) -> np.ndarray:
+                       degenerate_below: float = 0.0, min_support: float = 0.0,
+                       free_sigma_m: float | None = None) -> np.ndarray:
         """(6, 6) covariance of the registration in [rot, trans] (LiDAR frame): sigma_m^2 times the
         inverse information, regularised so that a direction with no information gets at most
         ``max_sigma_m`` (translation) or ``max_sigma_rad`` (rotation).
 
-        Translation directions whose information (once the rotation is estimated with it) is
-        below ``degenerate_below`` times the strongest get ``max_sigma_m`` added, as solution
-        remapping treats them (Zhang et al. 2016): the noise of the normals gives a corridor's
-        axis a small spurious information that would otherwise pass for a constraint.
+        The translation directions the scan does not constrain (:meth:`weak_directions`) get
+        ``free_sigma_m`` (default ``max_sigma_m``) added, as solution remapping treats them
+        (Zhang et al. 2016): the noise of the normals gives a corridor's axis a small spurious
+        information that would otherwise pass for a constraint.
         """
         reg = np.r_[np.full(3, (sigma_m / max_sigma_rad) ** 2), np.full(3, (sigma_m / max_sigma_m) ** 2)]
         cov = sigma_m ** 2 * np.linalg.inv(self.information_6x6 + np.diag(reg))
-        if degenerate_below > 0:
-            w, V = np.linalg.eigh(translation_information(self.information_6x6))
-            weak = V[:, w < degenerate_below * max(w.max(), 1e-12)]
-            cov[3:, 3:] += max_sigma_m ** 2 * weak @ weak.T
+        weak = self.weak_directions(degenerate_below, min_support)
+        if weak.shape[1]:
+            free = max_sigma_m if free_sigma_m is None else free_sigma_m
+            cov[3:, 3:] += free ** 2 * weak @ weak.T
         return 0.5 * (cov + cov.T)
 
 

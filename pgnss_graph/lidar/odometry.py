@@ -45,8 +45,9 @@ class OdometrySettings(BaseModel):
     - the sum over the interval's frames of each registration's covariance from the scan's
       point-to-plane information (``lidar.degeneracy``), ``information_sigma_m`` squared over the
       per-point information, carried to the interval's end and into the body frame. It is small
-      where the scene constrains every direction and dominates along a direction it does not (a
-      corridor's axis, an open square's plane): there the GNSS decides. 0 turns it off.
+      where the scene constrains every direction; along a direction it does not (a corridor's
+      axis, an open square's plane: ``lidar.degeneracy``) a frame carries no information
+      (``free_sigma_m``) and the GNSS and the motion model decide. 0 turns it off.
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -73,14 +74,23 @@ class OdometrySettings(BaseModel):
     rot_floor_rad: float = 5e-3
     rot_per_m: float = 1e-3
     information_sigma_m: float = Field(0.005, ge=0, description="scale of the registration covariance (0: off)")
-    max_frame_sigma_m: float = Field(2.0, gt=0, description="translation sigma along a free direction")
+    max_frame_sigma_m: float = Field(2.0, gt=0, description="translation sigma a frame's information "
+                                     "leaves at most (the regularisation of its inverse)")
     max_frame_sigma_rad: float = Field(0.05, gt=0, description="... and rotation sigma about an unconstrained axis")
     normal_neighbours: int = Field(10, ge=5)
-    # directions with less information than this share of the strongest are free (the frame's
-    # sigma there is max_frame_sigma_*); an interval whose worst frame has a translation
-    # eigenvalue ratio below it is reported degenerate (a constructed corridor: 0.002, a street
-    # with cross walls: 0.39)
+    # directions with less information than this share of the strongest are free; an interval
+    # whose worst frame has a translation eigenvalue ratio below it is reported degenerate (a
+    # constructed corridor: 0.002, a street with cross walls: 0.39)
     degenerate_below: float = Field(0.05, gt=0, lt=1)
+    # ... or worth fewer planar points than this (lidar.degeneracy: KISS-ICP frames of the 16-beam
+    # open area reach 12.7 at most, those of the 16-beam canyon 48 at least, the real KITTI scans 71)
+    min_support: float = Field(20.0, ge=0, description="planar points' worth of information a "
+                               "direction needs to count as constrained (0: the share alone)")
+    # ... and there a frame has no information: KISS-ICP's error along it was 15-100 % of the
+    # motion, the same from frame to frame (the 2 m of max_frame_sigma_m, summed over ten frames
+    # as if independent, left a corridor's standing-still odometry 6 m against 10 m travelled)
+    free_sigma_m: float = Field(100.0, gt=0, description="translation sigma of a frame along a "
+                                "direction its scan does not constrain")
 
 
 class FramePoses:
@@ -92,12 +102,13 @@ class FramePoses:
     T_odom_lidar : (n, 4, 4) LiDAR pose in the odometry frame (the first frame's LiDAR frame)
     information_6x6 : (n, 6, 6) each registration's point-to-plane information per point
         (``lidar.degeneracy``; NaN where not computed);  degeneracy : (n,) its eigenvalue ratio
+    n_planar : (n,) planar points each information is the mean over (-1 where not known)
     skipped : reasons for frames not registered;  seconds_per_frame : mean registration time
     """
 
     def __init__(self, t_s: np.ndarray | None = None, T_odom_lidar: np.ndarray | None = None,
                  skipped: list[str] | None = None, seconds_per_frame: float = float("nan"),
-                 information_6x6: np.ndarray | None = None) -> None:
+                 information_6x6: np.ndarray | None = None, n_planar: np.ndarray | None = None) -> None:
         t = np.zeros(0) if t_s is None else np.asarray(t_s, float)
         T = np.zeros((0, 4, 4)) if T_odom_lidar is None else np.asarray(T_odom_lidar, float).reshape(-1, 4, 4)
         self._t, self._T, self._n = t.copy(), T.copy(), int(t.size)
@@ -105,6 +116,7 @@ class FramePoses:
         if H.shape != (t.size, 6, 6):
             raise ValueError(f"information_6x6 has shape {H.shape}, expected ({t.size}, 6, 6)")
         self._H = H.copy()
+        self._np = np.full(t.size, -1.0) if n_planar is None else np.asarray(n_planar, float).reshape(t.size).copy()
         self._deg = np.array([_degeneracy(h) for h in H]) if t.size else np.zeros(0)
         self.skipped = list(skipped or [])
         self.seconds_per_frame = seconds_per_frame
@@ -128,50 +140,65 @@ class FramePoses:
     def degeneracy(self) -> np.ndarray:
         return self._deg[: self._n]
 
-    def append(self, t_s: float, T: np.ndarray, information_6x6: np.ndarray | None = None) -> None:
+    @property
+    def n_planar(self) -> np.ndarray:
+        return self._np[: self._n]
+
+    def constraint(self, i: int) -> RegistrationConstraint | None:
+        """What frame ``i``'s scan constrains (None where its information was not computed)."""
+        h = self._H[i]
+        return RegistrationConstraint(h, int(self._np[i])) if np.isfinite(h).all() else None
+
+    def append(self, t_s: float, T: np.ndarray, information_6x6: np.ndarray | None = None,
+               n_planar: int = -1) -> None:
         if self._n == self._t.size:  # amortised growth: a live run appends 10 poses a second
             cap = max(64, 2 * self._n)
             t, TT, H, D = np.zeros(cap), np.zeros((cap, 4, 4)), np.full((cap, 6, 6), np.nan), np.ones(cap)
+            P = np.full(cap, -1.0)
             t[: self._n], TT[: self._n] = self._t[: self._n], self._T[: self._n]
-            H[: self._n], D[: self._n] = self._H[: self._n], self._deg[: self._n]
-            self._t, self._T, self._H, self._deg = t, TT, H, D
+            H[: self._n], D[: self._n], P[: self._n] = self._H[: self._n], self._deg[: self._n], self._np[: self._n]
+            self._t, self._T, self._H, self._deg, self._np = t, TT, H, D, P
         self._t[self._n], self._T[self._n] = t_s, T
         h = np.full((6, 6), np.nan) if information_6x6 is None else np.asarray(information_6x6, float)
-        self._H[self._n], self._deg[self._n] = h, _degeneracy(h)
+        self._H[self._n], self._deg[self._n], self._np[self._n] = h, _degeneracy(h), n_planar
         self._n += 1
 
     def registration_covariance(self, t0_s: float, t1_s: float, T_body_lidar: gtsam.Pose3,
                                 settings: "OdometrySettings", n: int | None = None,
-                                max_extrapolation_s: float = 0.0) -> tuple[np.ndarray, float, int]:
+                                max_extrapolation_s: float = 0.0) -> tuple[np.ndarray, float, int, int]:
         """(6, 6) covariance in the body tangent at ``t1_s`` of the motion from ``t0_s`` to
         ``t1_s`` that the registrations of the frames in (t0, t1] leave open, their worst
-        degeneracy and how many frames had information. A frame's error moves every later pose,
-        so its covariance is carried to ``t1_s`` by the adjoint of the motion after it."""
+        degeneracy, how many frames had information and how many of those left a direction
+        free. A frame's error moves every later pose, so its covariance is carried to ``t1_s``
+        by the adjoint of the motion after it."""
         n = self._n if n is None else n
         t = self._t[:n]
         out = np.zeros((6, 6))
         if settings.information_sigma_m <= 0 or n == 0:
-            return out, 1.0, 0
-        i0 = int(np.searchsorted(t, t0_s + 1e-9, side="left"))
-        i1 = int(np.searchsorted(t, t1_s + 1e-9, side="right"))
+            return out, 1.0, 0, 0
+        # frames after t0 up to t1 (a microsecond: GPS seconds near 1.4e9 resolve 0.2 us, not 1 ns)
+        i0 = int(np.searchsorted(t, t0_s + 1e-6, side="left"))
+        i1 = int(np.searchsorted(t, t1_s + 1e-6, side="right"))
         idx = list(range(i0, i1)) or [min(i0, n - 1)]
         T1 = self.pose_at(t1_s, max_extrapolation_s, n)
         if T1 is None:
             T1 = self._T[n - 1]
         Ad_bl = T_body_lidar.AdjointMap()
-        worst, used = 1.0, 0
+        worst, used, free = 1.0, 0, 0
         for i in idx:
-            if not np.isfinite(self._H[i]).all():
+            rc = self.constraint(i)
+            if rc is None:
                 continue
-            rc = RegistrationConstraint(self._H[i], 1)
             cov = rc.covariance_6x6(settings.information_sigma_m, settings.max_frame_sigma_m,
-                                    settings.max_frame_sigma_rad, settings.degenerate_below)
+                                    settings.max_frame_sigma_rad, settings.degenerate_below,
+                                    settings.min_support, settings.free_sigma_m)
             D_inv = gtsam.Pose3(np.linalg.inv(self._T[i]) @ T1).inverse()
             A = Ad_bl @ D_inv.AdjointMap()
             out += A @ cov @ A.T
             worst = min(worst, float(self._deg[i]))
             used += 1
-        return 0.5 * (out + out.T), worst, used
+            free += int(rc.weak_directions(settings.degenerate_below, settings.min_support).shape[1] > 0)
+        return 0.5 * (out + out.T), worst, used, free
 
     def pose_at(self, t_s: float, max_extrapolation_s: float = 0.0, n: int | None = None) -> np.ndarray | None:
         """(4, 4) T_odom_lidar interpolated on SE(3) at ``t_s`` from the first ``n`` poses (all by
@@ -217,13 +244,20 @@ def _degeneracy(H: np.ndarray) -> float:
 class RelativePose:
     """Relative body pose from GNSS epoch ``k_prev`` to ``k`` with its tangent-space covariance
     ([rot (rad), trans (m)], body frame at ``k``); ``degeneracy``: the worst translation
-    eigenvalue ratio of the interval's registrations (1 when not computed)."""
+    eigenvalue ratio of the interval's registrations (1 when not computed); ``free_frames``:
+    registrations of the interval that left a translation direction free (``lidar.degeneracy``)."""
 
     k_prev: int
     k: int
     T_prev_curr: gtsam.Pose3
     covariance_6x6: np.ndarray
     degeneracy: float = 1.0
+    free_frames: int = 0
+
+    @property
+    def degenerate(self) -> bool:
+        """A registration of the interval left a direction free."""
+        return self.free_frames > 0
 
 
 def relative_pose(fp: FramePoses, T_body_lidar: gtsam.Pose3, k_prev: int, t_prev_s: float, k: int, t_s: float,
@@ -244,8 +278,8 @@ def relative_pose(fp: FramePoses, T_body_lidar: gtsam.Pose3, k_prev: int, t_prev
     d = float(np.linalg.norm(rel.translation()))
     sr = settings.rot_floor_rad + settings.rot_per_m * d
     st = settings.trans_floor_m + settings.trans_per_m * d
-    reg, worst, _ = fp.registration_covariance(t_prev_s, t_s, T_body_lidar, settings, n, max_extrapolation_s)
-    return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2 + reg, worst)
+    reg, worst, _, free = fp.registration_covariance(t_prev_s, t_s, T_body_lidar, settings, n, max_extrapolation_s)
+    return RelativePose(k_prev, k, rel, np.diag([sr, sr, sr, st, st, st]) ** 2 + reg, worst, free)
 
 
 def relative_poses(fp: FramePoses, epoch_t_s: np.ndarray, R_body_lidar: np.ndarray,
@@ -311,14 +345,15 @@ class KissIcpOdometry:
             return None
         t0 = time.perf_counter()
         deskewed, source = self._icp.register_frame(kept, tt)
-        info = None
+        info, n_planar = None, -1
         if s.information_sigma_m > 0:
             from kiss_icp.voxelization import voxel_down_sample
 
             fine = voxel_down_sample(np.asarray(deskewed, float), 0.5 * self._icp.config.mapping.voxel_size)
-            info = scan_constraint(fine, source, s.normal_neighbours).information_6x6
+            rc = scan_constraint(fine, source, s.normal_neighbours)
+            info, n_planar = rc.information_6x6, rc.n_planar
         self._seconds.append(time.perf_counter() - t0)
-        self.poses.append(t_ref, self._icp.last_pose.copy(), info)
+        self.poses.append(t_ref, self._icp.last_pose.copy(), info, n_planar)
         self.poses.seconds_per_frame = float(np.mean(self._seconds))
         names = fr.fields.dtype.names or ()
         ring = np.asarray(fr.fields["ring"])[ok] if "ring" in names and len(deskewed) == len(kept) else None

@@ -94,14 +94,19 @@ class _LidarBase:
 
     def information_at(self, t_ref_s: float) -> np.ndarray | None:
         """(6, 6) registration information of the frame registered at ``t_ref_s`` (None if unknown)."""
+        rc = self.constraint_at(t_ref_s)
+        return None if rc is None else rc.information_6x6
+
+    def constraint_at(self, t_ref_s: float):
+        """What the scan of the frame registered at ``t_ref_s`` constrains
+        (``lidar.degeneracy.RegistrationConstraint``; None if unknown)."""
         n = self._n()
         if n == 0:
             return None
         i = int(np.argmin(np.abs(self.poses.t_s[:n] - t_ref_s)))
         if abs(self.poses.t_s[i] - t_ref_s) > 1e-6:
             return None
-        H = self.poses.information_6x6[i]
-        return H if np.isfinite(H).all() else None
+        return self.poses.constraint(i)
 
     def epoch_to_frame(self, t_epoch_s: float, t_frame_s: float) -> np.ndarray | None:
         """(4, 4) LiDAR motion from the epoch time to the frame's reference time (odometry);
@@ -213,6 +218,7 @@ class LidarRecording:
     epochs : source frame index -> the products an epoch took from that frame
     skipped : reasons for frames not registered;  seconds_per_frame : mean KISS-ICP time
     information_6x6 : (n, 6, 6) each registration's point-to-plane information (None: not computed)
+    n_planar : (n,) planar points behind each information (None: not known)
     """
 
     t_ref_s: np.ndarray
@@ -224,6 +230,7 @@ class LidarRecording:
     seconds_per_frame: float = float("nan")
     product_seconds: float = float("nan")
     information_6x6: np.ndarray | None = None  # (n, 6, 6) per registered frame (lidar.degeneracy)
+    n_planar: np.ndarray | None = None
 
     @classmethod
     def record(cls, events, epoch_times_s: np.ndarray, live: LiveLidar, progress=None,
@@ -251,7 +258,8 @@ class LidarRecording:
         return cls(live.poses.t_s.copy(), live.poses.T_odom_lidar.copy(),
                    np.array(live.frame_index, int), np.array(live.frame_stamp_s, float),
                    dict(live.all_products), list(live.skipped),
-                   live.seconds_per_frame, t_prod / max(t_ep.size, 1), live.poses.information_6x6.copy())
+                   live.seconds_per_frame, t_prod / max(t_ep.size, 1), live.poses.information_6x6.copy(),
+                   live.poses.n_planar.copy())
 
 
 class RecordedLidar(_LidarBase):
@@ -266,7 +274,8 @@ class RecordedLidar(_LidarBase):
                  max_frame_age_s: float = 0.2) -> None:
         super().__init__(T_body_lidar, settings)
         self.rec = rec
-        self.poses = FramePoses(rec.t_ref_s, rec.T_odom_lidar, information_6x6=rec.information_6x6)
+        self.poses = FramePoses(rec.t_ref_s, rec.T_odom_lidar, information_6x6=rec.information_6x6,
+                                n_planar=getattr(rec, "n_planar", None))
         self._seen = 0  # registered frames whose events have arrived
         self._last: tuple[int, float] | None = None  # (index, stamp) of the newest registered frame seen
         self.max_frame_age_s = max_frame_age_s

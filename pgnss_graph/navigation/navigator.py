@@ -306,7 +306,7 @@ class Navigator:
         gate = self.odometry_gate
         n_meas = int(used.n)
         if not gate.s.enabled or n_meas < gate.s.min_measurements:
-            return gate.test(k, rel.degeneracy, n_meas)
+            return gate.test(k, rel.degeneracy, n_meas, free_frames=rel.free_frames)
         fix = gnss_fix(self.builder, used, odo_pose, self.estimator.last.clocks_s)
         P = np.eye(3) * (self._sigma_h if self._sigma_h is not None else self.s.init_sigma_h_m) ** 2
         R = self.estimator.last.pose.rotation().matrix()
@@ -314,7 +314,7 @@ class Navigator:
         q = self.s.graph.accel_psd_m2_s3 * dt ** 3 / 3.0
         motion = (np.asarray(cv_pose.translation()), P + q * np.eye(3))
         relative = R @ rel.covariance_6x6[3:, 3:] @ R.T + q * np.eye(3)
-        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative)
+        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative, rel.free_frames)
 
     def _predicted_sigma(self, rel, t_s: float) -> float:
         """Horizontal standard deviation (m) of the predicted antenna: the last estimate's,

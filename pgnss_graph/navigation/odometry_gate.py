@@ -60,6 +60,7 @@ class OdometryVerdict:
     degeneracy : the interval's worst registration eigenvalue ratio (0 degenerate, 1 isotropic)
     innovation_m : (2,) GNSS fix less the odometry's prediction, East and North (NaN when not tested)
     reason : one line for the report
+    degenerate : a registration of the interval left a direction free (``lidar.degeneracy``)
     """
 
     k: int
@@ -69,6 +70,7 @@ class OdometryVerdict:
     degeneracy: float
     innovation_m: np.ndarray
     reason: str
+    degenerate: bool = False
 
     @property
     def accepted(self) -> bool:
@@ -133,17 +135,22 @@ class OdometryGate:
         self.verdicts: list[OdometryVerdict] = []
 
     def test(self, k: int, degeneracy: float, n_measurements: int, fix=None, odometry=None,
-             motion=None, relative=None) -> OdometryVerdict:
+             motion=None, relative=None, free_frames: int | None = None) -> OdometryVerdict:
         """Decide on the interval ending at epoch ``k``.
 
         ``fix``: (p (3,), cov (3, 3)) the epoch's GNSS position (ENU, body origin), None when it
         could not be solved; ``odometry`` / ``motion``: (p, cov) the two predictions of the same
         point (None: no motion model to compare with, the odometry is judged alone);
         ``relative``: cov (3, 3) of odometry minus motion prediction (their shared previous
-        state cancels), for the direct comparison (None: not made).
+        state cancels), for the direct comparison (None: not made); ``free_frames``: the
+        interval's registrations that left a direction free (None: judged by ``degeneracy``).
         """
         nan2 = np.full(2, np.nan)
-        deg = f"; degenerate (eigenvalue ratio {degeneracy:.3f})" if degeneracy < self.degenerate_below else ""
+        degenerate = degeneracy < self.degenerate_below if free_frames is None else free_frames > 0
+        deg = ""
+        if degenerate:
+            free = f"{free_frames} registration(s) with a free direction, " if free_frames else ""
+            deg = f"; degenerate ({free}eigenvalue ratio {degeneracy:.3f})"
         if not self.s.enabled:
             v = OdometryVerdict(k, DISABLED, np.nan, self.threshold, degeneracy, nan2, "gate disabled" + deg)
         elif n_measurements < self.s.min_measurements or fix is None or odometry is None:
@@ -175,18 +182,18 @@ class OdometryGate:
                                     f"GNSS as much ({nis_m:.1f}): the GNSS is the suspect" + deg)
             else:
                 v = OdometryVerdict(k, USED, nis, self.threshold, degeneracy, nu, "consistent" + deg)
+        v.degenerate = bool(degenerate)
         self.verdicts.append(v)
         return v
 
     def summary(self) -> dict:
         """Counts and the rejected intervals, for ``metrics.json`` and the report."""
         st = [v.status for v in self.verdicts]
-        deg = np.array([v.degeneracy for v in self.verdicts], float)
         nis = np.array([v.nis for v in self.verdicts], float)
         return {
             "intervals": len(st), "used": st.count(USED), "rejected": st.count(REJECTED),
             "untested": st.count(UNTESTED), "disabled": st.count(DISABLED),
-            "degenerate": int((deg < self.degenerate_below).sum()),
+            "degenerate": int(sum(v.degenerate for v in self.verdicts)),
             "threshold_nis": self.threshold,
             "nis_median": float(np.nanmedian(nis)) if np.isfinite(nis).any() else None,
             "rejections": [{"k": v.k, "nis": v.nis, "reason": v.reason} for v in self.verdicts

@@ -290,7 +290,7 @@ class UkfNavigator:
         gate = self.odometry_gate
         n_meas = int(ep.n)
         if not gate.s.enabled or n_meas < gate.s.min_measurements or not self.s.use_gnss:
-            return gate.test(k, rel.degeneracy, n_meas)
+            return gate.test(k, rel.degeneracy, n_meas, free_frames=rel.free_frames)
         from ..estimators.ukf.filter import clone_pose_of
 
         prev = clone_pose_of(before.x)
@@ -305,7 +305,7 @@ class UkfNavigator:
         # predicted position less the cloned one: the motion model's own uncertainty over the interval
         Ppc = before.block_cov("p", "clone_p")
         relative = (before.block_cov("p") + P_prev - Ppc - Ppc.T) + R @ rel.covariance_6x6[3:, 3:] @ R.T
-        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative)
+        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative, rel.free_frames)
 
     def trajectory(self, name: str | None = None):
         from ..trajectory import Trajectory

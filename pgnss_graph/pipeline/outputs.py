@@ -390,7 +390,7 @@ def _odometry_gate_block(nav, ukf) -> dict:
     if deg.size:
         out["degeneracy"] = {"min": _round(deg.min()), "p05": _round(np.percentile(deg, 5)),
                              "median": _round(np.median(deg)),
-                             "degenerate_intervals": int((deg < nav.odometry_gate.degenerate_below).sum()),
+                             "degenerate_intervals": int(sum(v.degenerate for v in nav.odometry_gate.verdicts)),
                              "degenerate_below": nav.odometry_gate.degenerate_below}
     return out
 

@@ -1,13 +1,14 @@
 """Registration constraint from a scan's planes: the information against numerical derivatives,
-degenerate constructed scenes (a corridor with no cross structure, an open plane), its transport
-into the body frame of a relative pose, and real KITTI scans."""
+degenerate constructed scenes (a corridor with no cross structure, an open plane, an open plane
+with one small wall), its transport into the body frame of a relative pose, and real KITTI scans."""
 
 import gtsam
 import numpy as np
 import pytest
 
 from pgnss_graph.datasets.lidar_files import iter_kitti_bins
-from pgnss_graph.lidar.degeneracy import RegistrationConstraint, plane_normals, point_to_plane_information
+from pgnss_graph.lidar.degeneracy import (RegistrationConstraint, plane_normals, point_to_plane_information,
+                                          translation_information)
 from pgnss_graph.lidar.odometry import FramePoses, KissIcpOdometry, OdometrySettings, relative_pose
 from tests.conftest import data_path
 from tests.lidar.scenes import Plane, cast, rotation
@@ -42,11 +43,14 @@ def constraint_of(planes, n_rings=16, noise_m=0.01) -> RegistrationConstraint:
     odo = KissIcpOdometry(OdometrySettings(deskew=False, min_points=100))
     scan = cast(planes, n_rings=n_rings, n_cols=1024, el_min_deg=-15.0, el_max_deg=15.0, noise_m=noise_m)
     assert odo.register(_frame(0, scan.points), 0) is not None
-    return RegistrationConstraint(odo.poses.information_6x6[0], 1)
+    rc = odo.poses.constraint(0)
+    assert rc is not None and rc.n_planar > 0
+    return rc
 
 
 def sigmas(rc: RegistrationConstraint):
-    cov = rc.covariance_6x6(S.information_sigma_m, S.max_frame_sigma_m, S.max_frame_sigma_rad, S.degenerate_below)
+    cov = rc.covariance_6x6(S.information_sigma_m, S.max_frame_sigma_m, S.max_frame_sigma_rad, S.degenerate_below,
+                            S.min_support, S.free_sigma_m)
     w, v = np.linalg.eigh(cov[3:, 3:])
     return cov, np.sqrt(w), v
 
@@ -87,12 +91,34 @@ def test_a_corridor_leaves_its_axis_to_the_gnss():
     assert sig[-1] >= 10 * sig[0]  # the weak direction at least 10x the strong one
     assert abs(v[0, -1]) > 0.99  # ... and it is the corridor's axis (LiDAR x)
     assert rc.degeneracy < S.degenerate_below
+    assert sig[-1] >= S.free_sigma_m  # no information there: not a 2 m sigma summed over frames
+    assert sig[1] < 0.1  # across the corridor and in height the scan does constrain
+
+
+def test_a_sparse_scene_is_free_where_few_points_constrain_it():
+    """An open plane with one small wall (a parked bus, 6 x 3 m at 10 m): its share of the
+    information along x is above ``degenerate_below`` but worth only a few planar points, so x
+    stays free; the support test alone decides it (the share alone would call x constrained,
+    at centimetres)."""
+    bus = _rect([-1, 0, 0], -10.0, [10.0, -3.0, -1.8], [10.0, 3.0, 1.2])
+    rc = constraint_of(open_plane() + [bus])
+    w = np.linalg.eigvalsh(translation_information(rc.information_6x6))
+    assert w[1] / w[-1] > S.degenerate_below  # the share passes ...
+    assert w[1] * rc.n_planar < S.min_support  # ... the support does not
+    weak_share = rc.weak_directions(S.degenerate_below, 0.0)
+    weak = rc.weak_directions(S.degenerate_below, S.min_support)
+    assert weak.shape[1] == weak_share.shape[1] + 1 == 2
+    _, sig, _ = sigmas(rc)
+    assert sig[1] >= S.free_sigma_m and sig[0] < 0.1  # both horizontal directions free, height known
+    # unknown support (a recording without it): the share alone
+    assert RegistrationConstraint(rc.information_6x6, -1).weak_directions(S.degenerate_below, S.min_support).shape[1] == 1
 
 
 def test_cross_walls_constrain_the_corridor():
     rc = constraint_of(corridor(cross=True))
     _, sig, _ = sigmas(rc)
     assert sig[-1] < 3 * sig[0] and rc.degeneracy > 0.05
+    assert rc.weak_directions(S.degenerate_below, S.min_support).shape[1] == 0
 
 
 def test_an_open_plane_leaves_horizontal_motion_and_heading_open():
@@ -113,14 +139,15 @@ def test_relative_pose_carries_the_weak_direction_into_the_body_frame():
     t = T0_GPS + 0.1 * np.arange(n)
     T = np.array([np.eye(4) for _ in range(n)])
     T[:, 0, 3] = 0.8 * np.arange(n)  # 8 m/s along the corridor
-    fp = FramePoses(t, T, information_6x6=np.repeat(rc.information_6x6[None], n, axis=0))
+    fp = FramePoses(t, T, information_6x6=np.repeat(rc.information_6x6[None], n, axis=0),
+                    n_planar=np.full(n, rc.n_planar))
     T_bl = gtsam.Pose3(gtsam.Rot3(rotation([0, 0, 1], np.pi / 2)), gtsam.Point3(0.5, 0.0, 1.5))
     r5 = relative_pose(fp, T_bl, 0, float(t[0]), 1, float(t[5]), S)
     r10 = relative_pose(fp, T_bl, 0, float(t[0]), 1, float(t[10]), S)
     w, v = np.linalg.eigh(r10.covariance_6x6[3:, 3:])
     assert abs(v[1, -1]) > 0.99 and np.sqrt(w[-1]) >= 4 * np.sqrt(w[0])  # the distance part is isotropic
     assert r10.covariance_6x6[4, 4] > 1.8 * r5.covariance_6x6[4, 4]  # 10 frames vs 5
-    assert r10.degeneracy == pytest.approx(rc.degeneracy)
+    assert r10.degeneracy == pytest.approx(rc.degeneracy) and r10.free_frames == 10 and r10.degenerate
     # the distance model alone (information off) is isotropic
     r_off = relative_pose(fp, T_bl, 0, float(t[0]), 1, float(t[10]), S.model_copy(update={"information_sigma_m": 0}))
     assert np.allclose(np.diag(r_off.covariance_6x6)[3:], r_off.covariance_6x6[3, 3])
@@ -134,9 +161,11 @@ def test_real_kitti_scans_are_well_constrained():
         odo.register(fr, i)
     deg = odo.poses.degeneracy
     assert len(deg) == len(frames) and np.all(deg > S.degenerate_below)
-    for H in odo.poses.information_6x6:
-        _, sig, _ = sigmas(RegistrationConstraint(H, 1))
+    for i in range(len(odo.poses)):
+        rc = odo.poses.constraint(i)
+        _, sig, _ = sigmas(rc)
         assert sig[-1] < 0.05  # cm per frame, not a free direction
+        assert rc.weak_directions(S.degenerate_below, S.min_support).shape[1] == 0
 
 
 def test_a_match_in_a_corridor_is_freed_along_the_corridor_only():
