@@ -27,7 +27,7 @@ from ..factors.lidar_odometry import lidar_odometry_factor
 from ..factors.pose_prior import position_prior_factor
 from ..factors.robust import robustify
 from ..trajectory import Trajectory
-from .matching import CityModelMatcher, PriorMatch
+from .matching import CityModelMatcher, PriorMatch, freed_match
 from .navigator import EpochRecord, Navigator
 from .nlos import EpochDecisions, NlosDecider
 from .settings import NavigatorSettings
@@ -105,7 +105,8 @@ class OfflineBatch:
             pose = _pose(est, k)
             if pose is None or r.lidar is None or r.d_ep_fr is None:
                 continue
-            pm = matcher.match(k, r.lidar, r.d_ep_fr, pose)
+            pm = freed_match(matcher, k, self.nav.lidar, r.lidar, r.d_ep_fr, pose, self.platform.T_body_lidar,
+                             self.settings.fusion.odometry)
             if pm is not None:
                 self.priors[k] = pm
 

@@ -5,6 +5,13 @@ The epoch's deskewed scan (``navigation.lidar.LidarEpoch``) is registered agains
 comes from the scan's surface and edge features (Shetty & Gao eqs. 2-14) through the calibrated
 model. When no match was accepted for a while (start-up, or lost), ICP also starts from a grid of
 horizontal offsets around the prediction and the best gated match is kept (Shetty & Gao, Fig. 5).
+
+Along a direction the scan does not constrain (``lidar.degeneracy``: a corridor's axis) ICP's
+answer is arbitrary: its normal equations are singular there, and the same scan from the same
+guess slid between -989 m and +663 m in five calls on the degenerate corridor (rounding decides
+where a singular system goes). Such directions are remapped to the guess before the gates
+(solution remapping, Zhang et al. 2016) and carry no information (:func:`scan_free_directions`,
+:func:`free_degenerate_directions`).
 """
 
 from __future__ import annotations
@@ -66,12 +73,14 @@ class CityModelMatcher:
         self.feat_settings = feature_settings or FeatureSettings()
 
     def match(self, k: int, le: LidarEpoch, d_ep_fr: np.ndarray, T_enu_body_guess: gtsam.Pose3,
-              search_m: float = 0.0) -> PriorMatch | None:
+              search_m: float = 0.0, free_enu: np.ndarray | None = None) -> PriorMatch | None:
         """Match at epoch k. ``d_ep_fr``: (4, 4) LiDAR motion from the epoch to the frame time.
         ``search_m`` > 0 (no recent prior: start-up, or lost) also starts ICP from a grid of
         horizontal offsets within that radius (Shetty & Gao, Fig. 5), screened by the coarsest
         level alone; the ``search_keep`` starts fitting best there run in full, and the gated
-        match with the highest fitness is kept; the jump gate grows by the radius."""
+        match with the highest fitness is kept; the jump gate grows by the radius.
+        ``free_enu``: (3, f) ENU directions the scan does not constrain (:func:`scan_free_directions`):
+        the match keeps the guess along them, before its jump is gated."""
         if le is None or le.scan_m is None:
             return None
         t_start = time.perf_counter()
@@ -90,11 +99,19 @@ class CityModelMatcher:
                     coarse.append(match_scan(self.model, le.scan_m, G_try, None, None,
                                              levels=s.max_correspondence_m[:1]).fitness)
                 offsets = [offsets[i] for i in np.argsort(coarse)[::-1][: s.search_keep]]
+        U = None if free_enu is None or np.asarray(free_enu).shape[1] == 0 else np.asarray(free_enu, float)
         best = None
         for off in offsets:
             G_try = G.copy()
             G_try[:2, 3] += off
             m = match_scan(self.model, le.scan_m, G_try, le.features, self.feat_settings)
+            if U is not None and np.isfinite(m.T_map_lidar).all():
+                d = m.T_map_lidar[:3, 3] - G[:3, 3]
+                m.T_map_lidar = m.T_map_lidar.copy()
+                m.T_map_lidar[:3, 3] -= U @ (U.T @ d)
+                jump = float(np.linalg.norm(m.T_map_lidar[:2, 3] - G_try[:2, 3]))
+                if not m.ok and m.reason.startswith("jump") and jump <= s.max_jump_m:
+                    m.ok, m.reason = True, ""  # the jump was a slide along a free direction
             m.jump_m = float(np.linalg.norm(m.T_map_lidar[:2, 3] - G[:2, 3]))
             if search_m > 0 and not m.ok and m.reason.startswith("jump") and m.jump_m <= s.max_jump_m + search_m:
                 m.ok, m.reason = True, ""
@@ -109,45 +126,74 @@ class CityModelMatcher:
             if sig_max > s.max_sigma_m:
                 ok, reason = False, (f"features leave a direction unconstrained (sigma {sig_max:.1f} m "
                                      f"> {s.max_sigma_m} m)")
+
         return PriorMatch(k, ok, reason, T_map_body[:3, 3].copy(), cov, m.info_map,
                           np.asarray(T_enu_body_guess.translation()), m.fitness, m.rmse_m, m.jump_m,
                           m.n_features, time.perf_counter() - t_start)
 
 
-def free_degenerate_directions(pm: PriorMatch, information_6x6: np.ndarray | None, R_enu_lidar: np.ndarray,
-                               degenerate_below: float, free_sigma_m: float = 30.0) -> PriorMatch:
-    """The match with its covariance opened along the directions its scan does not constrain.
+def scan_free_directions(constraint, R_enu_lidar: np.ndarray, degenerate_below: float,
+                         min_support: float = 0.0) -> np.ndarray | None:
+    """(3, f) ENU directions a scan does not constrain (``lidar.degeneracy``), or None.
+
+    ``constraint``: the frame's ``RegistrationConstraint`` (or its (6, 6) information alone,
+    then without the support test); ``R_enu_lidar``: the LiDAR's attitude."""
+    from ..lidar.degeneracy import RegistrationConstraint
+
+    if constraint is None:
+        return None
+    if not isinstance(constraint, RegistrationConstraint):
+        constraint = RegistrationConstraint(np.asarray(constraint, float), -1)
+    if not np.isfinite(constraint.information_6x6).all():
+        return None
+    weak = constraint.weak_directions(degenerate_below, min_support)
+    return np.asarray(R_enu_lidar, float) @ weak if weak.shape[1] else None
+
+
+def free_degenerate_directions(pm: PriorMatch | None, free_enu: np.ndarray | None,
+                               free_sigma_m: float = 100.0) -> PriorMatch | None:
+    """The match with no information along the directions its scan does not constrain.
 
     A scan-to-model match can fix only what the scan's planes face (``lidar.degeneracy``): in a
     corridor the match slides along the street, and its feature covariance does not say so (on
     the degenerate corridor scenario the accepted matches were 32 m off with a 1.1 m sigma).
-    ``information_6x6`` is the frame's registration information (LiDAR frame); its translation
-    directions below ``degenerate_below`` of the strongest get ``free_sigma_m`` (ENU) added.
+    ``free_enu``: (3, f) ENU directions (:func:`scan_free_directions`); the matched position
+    keeps the guess along them (as :meth:`CityModelMatcher.match` does) and gets
+    ``free_sigma_m`` there.
     """
-    if pm is None or not pm.ok or information_6x6 is None or not np.isfinite(information_6x6).all():
+    if pm is None or not pm.ok or free_enu is None or np.asarray(free_enu).shape[1] == 0:
         return pm
-    from ..lidar.degeneracy import translation_information
-
-    w, V = np.linalg.eigh(translation_information(np.asarray(information_6x6, float)))
-    weak = V[:, w < degenerate_below * max(float(w.max()), 1e-12)]
-    if weak.shape[1] == 0:
-        return pm
-    U = np.asarray(R_enu_lidar, float) @ weak
+    U = np.asarray(free_enu, float)
+    p = pm.p_body_enu_m - U @ (U.T @ (pm.p_body_enu_m - pm.guess_enu_m))
     cov = pm.cov_enu_m2 + free_sigma_m ** 2 * U @ U.T
-    return dataclasses.replace(pm, cov_enu_m2=0.5 * (cov + cov.T),
-                               reason=(pm.reason + "; " if pm.reason else "") + f"{weak.shape[1]} direction(s) free "
+    return dataclasses.replace(pm, p_body_enu_m=p, cov_enu_m2=0.5 * (cov + cov.T),
+                               reason=(pm.reason + "; " if pm.reason else "") + f"{U.shape[1]} direction(s) free "
                                "(degenerate scan)")
 
 
-def freed_match(pm: PriorMatch | None, lidar, le: LidarEpoch, T_enu_body: gtsam.Pose3, T_body_lidar: np.ndarray,
-                degenerate_below: float) -> PriorMatch | None:
-    """:func:`free_degenerate_directions` with the information of the frame ``le`` came from
-    (``lidar.information_at``; a LiDAR source without registrations has none: unchanged)."""
-    if pm is None or not pm.ok:
-        return pm
-    info = getattr(lidar, "information_at", None)
+def match_free_directions(lidar, le: LidarEpoch, T_enu_body: gtsam.Pose3, T_body_lidar: np.ndarray,
+                          odometry_settings) -> np.ndarray | None:
+    """:func:`scan_free_directions` of the frame ``le`` came from (``lidar.constraint_at``; a
+    LiDAR source without registrations has none: None), with the odometry's rule
+    (``OdometrySettings.degenerate_below`` and ``min_support``)."""
+    at = getattr(lidar, "constraint_at", None)
+    if at is None or le is None:
+        return None
     R = T_enu_body.rotation().matrix() @ np.asarray(T_body_lidar, float)[:3, :3]
-    return free_degenerate_directions(pm, info(le.t_ref_s) if info else None, R, degenerate_below)
+    return scan_free_directions(at(le.t_ref_s), R, odometry_settings.degenerate_below,
+                                odometry_settings.min_support)
 
 
-__all__ = ["free_degenerate_directions", "freed_match", "PriorMatch", "CityModelMatcher"]
+def freed_match(matcher: CityModelMatcher, k: int, lidar, le: LidarEpoch, d_ep_fr: np.ndarray,
+                T_enu_body_guess: gtsam.Pose3, T_body_lidar: np.ndarray, odometry_settings,
+                search_m: float = 0.0) -> PriorMatch | None:
+    """The match of epoch ``k`` (:meth:`CityModelMatcher.match`) kept to the guess along the
+    directions its scan does not constrain and free there (the graph navigator, the UKF and the
+    batch's re-matching alike)."""
+    free = match_free_directions(lidar, le, T_enu_body_guess, T_body_lidar, odometry_settings)
+    pm = matcher.match(k, le, d_ep_fr, T_enu_body_guess, search_m, free_enu=free)
+    return free_degenerate_directions(pm, free, odometry_settings.free_sigma_m)
+
+
+__all__ = ["scan_free_directions", "free_degenerate_directions", "match_free_directions", "freed_match",
+           "PriorMatch", "CityModelMatcher"]

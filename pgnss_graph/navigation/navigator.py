@@ -265,9 +265,8 @@ class Navigator:
                 lost = k - self._last_prior > self.s.lost_after and k - self._last_search > self.s.lost_after
                 sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
                 search = float(np.clip(2.5 * sig, self.s.search_m, self.s.max_search_m)) if lost else 0.0
-                pm = self.matcher.match(k, le, d_ep_fr, guess, search)
-                pm = freed_match(pm, self.lidar, le, guess, self.platform.T_body_lidar,
-                                 self.s.fusion.odometry.degenerate_below)
+                pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, guess, self.platform.T_body_lidar,
+                                 self.s.fusion.odometry, search)
                 if lost:
                     self._last_search = k
                 if pm is not None and pm.ok:

@@ -242,9 +242,8 @@ class UkfNavigator:
                 Pp = ukf.block_cov("p")
                 sig = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
                 search = float(np.clip(2.5 * sig, self.front.search_m, self.front.max_search_m)) if lost else 0.0
-                pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, search)
-                pm = freed_match(pm, self.lidar, le, ukf.pose, self.platform.T_body_lidar,
-                                 self.front.fusion.odometry.degenerate_below)
+                pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, ukf.pose, self.platform.T_body_lidar,
+                                 self.front.fusion.odometry, search)
                 if lost:
                     self._last_search = k
         pose = ukf.pose

@@ -412,7 +412,7 @@ class _FakeMatcher:
         self.run = run
         self.calls: list[tuple[int, float]] = []
 
-    def match(self, k, le, d_ep_fr, T_enu_body_guess, search_m: float = 0.0) -> PriorMatch | None:
+    def match(self, k, le, d_ep_fr, T_enu_body_guess, search_m: float = 0.0, free_enu=None) -> PriorMatch | None:
         self.calls.append((le.frame_index, search_m))
         return self.run.priors.get(le.frame_index)
 

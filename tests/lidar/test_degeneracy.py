@@ -111,7 +111,8 @@ def test_a_sparse_scene_is_free_where_few_points_constrain_it():
     _, sig, _ = sigmas(rc)
     assert sig[1] >= S.free_sigma_m and sig[0] < 0.1  # both horizontal directions free, height known
     # unknown support (a recording without it): the share alone
-    assert RegistrationConstraint(rc.information_6x6, -1).weak_directions(S.degenerate_below, S.min_support).shape[1] == 1
+    unknown = RegistrationConstraint(rc.information_6x6, -1)
+    assert unknown.weak_directions(S.degenerate_below, S.min_support).shape[1] == 1
 
 
 def test_cross_walls_constrain_the_corridor():
@@ -169,16 +170,23 @@ def test_real_kitti_scans_are_well_constrained():
 
 
 def test_a_match_in_a_corridor_is_freed_along_the_corridor_only():
-    from pgnss_graph.navigation.matching import PriorMatch, free_degenerate_directions
+    from pgnss_graph.navigation.matching import PriorMatch, free_degenerate_directions, scan_free_directions
 
     rc = constraint_of(corridor())
+    # matched 7 m along the street and 0.4 m across it from where the guess put it
     pm = PriorMatch(3, True, "", np.zeros(3), np.eye(3), np.eye(3), np.zeros(3), 0.9, 0.1, 0.0, 500)
     R = rotation([0, 0, 1], np.radians(30.0))  # the LiDAR's x axis 30 deg north of east
-    out = free_degenerate_directions(pm, rc.information_6x6, R, S.degenerate_below)
     axis = R[:, 0]
     across = R[:, 1]
-    assert axis @ out.cov_enu_m2 @ axis > 900.0  # free along the street
-    assert across @ out.cov_enu_m2 @ across == pytest.approx(1.0, abs=0.01)  # kept across it
+    pm.p_body_enu_m = pm.guess_enu_m + 7.0 * axis + 0.4 * across
+    free = scan_free_directions(rc, R, S.degenerate_below, S.min_support)
+    assert free.shape == (3, 1) and abs(free[:, 0] @ axis) > 0.99
+    out = free_degenerate_directions(pm, free, S.free_sigma_m)
+    assert np.sqrt(axis @ out.cov_enu_m2 @ axis) > 0.99 * S.free_sigma_m  # free along the street
+    assert across @ out.cov_enu_m2 @ across == pytest.approx(1.0, abs=0.05)  # kept across it
     assert out.cov_enu_m2[2, 2] < 0.01 * (axis @ out.cov_enu_m2 @ axis) and "free" in out.reason
-    well = free_degenerate_directions(pm, constraint_of(corridor(cross=True)).information_6x6, R, S.degenerate_below)
-    assert np.allclose(well.cov_enu_m2, np.eye(3))
+    # along the street the match keeps the guess (what ICP slid there is arbitrary), across it the match
+    d = out.p_body_enu_m - pm.guess_enu_m
+    assert abs(d @ axis) < 0.05 and d @ across == pytest.approx(0.4, abs=0.05)
+    well = scan_free_directions(constraint_of(corridor(cross=True)), R, S.degenerate_below, S.min_support)
+    assert well is None and free_degenerate_directions(pm, well) is pm
