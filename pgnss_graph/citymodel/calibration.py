@@ -39,6 +39,11 @@ class MatchCovarianceModel(BaseModel):
     scale: float = Field(5.60, gt=0)
     floor_h_m: float = Field(0.862, ge=0)
     floor_v_m: float = Field(0.0, ge=0)
+    # not fitted by `pgnss calibrate` (a prior on the map, added by the matcher where it knows the
+    # walls: navigation.matching.FootprintOrientation): OSM-grade footprints are turned by about a
+    # degree, which moves a wall by that angle times its distance from the footprint's centre
+    # (the degenerate corridor's 473 m block, mapped 1.4 deg off: matches 3.8 m off at 0.86 m)
+    rotation_sigma_deg: float = Field(1.0, ge=0, description="footprint orientation error of the map")
 
     def covariance(self, info_map: np.ndarray) -> np.ndarray:
         """(3, 3) stated covariance from the summed feature information (3, 3), map frame;

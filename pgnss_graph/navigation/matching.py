@@ -12,6 +12,11 @@ guess slid between -989 m and +663 m in five calls on the degenerate corridor (r
 where a singular system goes). Such directions are remapped to the guess before the gates
 (solution remapping, Zhang et al. 2016) and carry no information (:func:`scan_free_directions`,
 :func:`free_degenerate_directions`).
+
+The stated covariance adds the map's own orientation error (:class:`FootprintOrientation`): the
+calibrated floor is a per-match error of the size of the footprints' offsets, but a footprint
+turned by an angle moves each of its walls by that angle times the wall's distance from the
+footprint's centre, the same at every epoch beside it.
 """
 
 from __future__ import annotations
@@ -59,10 +64,84 @@ class PriorMatch:
     seconds: float = float("nan")
 
 
+class FootprintOrientation:
+    """Where a match beside the city model's walls goes when their footprints are turned.
+
+    A footprint turned by theta about its centre moves a wall point by theta times its distance
+    along the wall from the centre's foot, across the wall. A match fits the walls within
+    ``radius_m`` that face it, each about as much as its length there (w), along its outward
+    normal n: the match moves by A^+ sum_i w_i n_i d_i with A = sum_i w_i n_i n_i^T. With
+    independent angles of standard deviation sigma per footprint f, its covariance is
+    sigma^2 A^+ (sum_f g_f g_f^T) A^+, g_f = sum over f's walls of w_i n_i s_i (s_i: the lever of
+    the wall's seen part). Beside a corridor's long block the levers are hundreds of metres;
+    beside the built-in canyon's blocks, tens.
+    """
+
+    def __init__(self, footprints: list[Footprint]) -> None:
+        p0, p1, c, f = [], [], [], []
+        for i, fp in enumerate(footprints):
+            xy = np.asarray(fp.xy_m, float)
+            c.append(np.repeat(polygon_centroid(xy)[None], len(xy), axis=0))
+            p0.append(xy)
+            p1.append(np.roll(xy, -1, axis=0))
+            f.append(np.full(len(xy), i))
+        self.p0 = np.vstack(p0) if p0 else np.zeros((0, 2))
+        d = (np.vstack(p1) if p1 else np.zeros((0, 2))) - self.p0
+        self.length = np.linalg.norm(d, axis=1)
+        ok = self.length > 1e-6
+        self.p0, self.length = self.p0[ok], self.length[ok]
+        self.t = d[ok] / self.length[:, None]
+        self.n = np.column_stack([self.t[:, 1], -self.t[:, 0]])  # outward for counter-clockwise rings
+        self.centre = np.vstack(c)[ok] if c else np.zeros((0, 2))
+        self.footprint = np.concatenate(f)[ok] if f else np.zeros(0, int)
+
+    def covariance(self, xy: np.ndarray, radius_m: float, sigma_rad: float) -> np.ndarray:
+        """(3, 3) ENU covariance (horizontal block) of a match at ``xy`` from the footprints'
+        orientation errors of ``sigma_rad``."""
+        out = np.zeros((3, 3))
+        if sigma_rad <= 0 or len(self.p0) == 0:
+            return out
+        q = np.asarray(xy, float)[:2]
+        u = np.clip(np.einsum("ij,ij->i", q - self.p0, self.t), 0.0, self.length)
+        foot = self.p0 + u[:, None] * self.t
+        dist = np.linalg.norm(q - foot, axis=1)
+        facing = np.einsum("ij,ij->i", q - foot, self.n) > 0
+        half = np.sqrt(np.maximum(radius_m ** 2 - dist ** 2, 0.0))
+        w = np.minimum(self.length, u + half) - np.maximum(0.0, u - half)
+        use = facing & (dist <= radius_m) & (w > 0)
+        if not use.any():
+            return out
+        mid = self.p0[use] + (0.5 * (np.minimum(self.length[use], u[use] + half[use])
+                                     + np.maximum(0.0, u[use] - half[use])))[:, None] * self.t[use]
+        lever = np.einsum("ij,ij->i", mid - self.centre[use], self.t[use])
+        n, w = self.n[use], w[use]
+        A = np.einsum("i,ij,ik->jk", w, n, n)
+        G = np.zeros((2, 2))
+        for fi in np.unique(self.footprint[use]):
+            m = self.footprint[use] == fi
+            g = np.einsum("i,ij->j", w[m] * lever[m], n[m])
+            G += np.outer(g, g)
+        Ap = np.linalg.pinv(A, rcond=1e-6)
+        out[:2, :2] = sigma_rad ** 2 * Ap @ G @ Ap
+        return 0.5 * (out + out.T)
+
+
+def polygon_centroid(xy: np.ndarray) -> np.ndarray:
+    """(2,) area centroid of a simple polygon (n, 2) (the vertex mean when it has no area)."""
+    x, y = np.asarray(xy, float).T
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cross = x * y1 - x1 * y
+    a = 0.5 * cross.sum()
+    if abs(a) < 1e-9:
+        return np.asarray(xy, float).mean(axis=0)
+    return np.array([((x + x1) * cross).sum(), ((y + y1) * cross).sum()]) / (6.0 * a)
+
+
 class CityModelMatcher:
     """Scan-to-model ICP of an epoch's scan from a pose guess, gated, with the calibrated
-    feature covariance. The matched LiDAR pose belongs to the frame's reference time and is moved
-    to the epoch time along the odometry before it becomes a body-position prior."""
+    feature covariance and the map's orientation error (:class:`FootprintOrientation`). The
+    matched LiDAR pose belongs to the frame's reference time and is moved to the epoch time
+    along the odometry before it becomes a body-position prior."""
 
     def __init__(self, footprints: list[Footprint], T_body_lidar: np.ndarray,
                  matching: MatchSettings | None = None, covariance: MatchCovarianceModel | None = None,
@@ -71,6 +150,7 @@ class CityModelMatcher:
         self.T_body_lidar = np.asarray(T_body_lidar, float)
         self.cov_model = covariance or MatchCovarianceModel()
         self.feat_settings = feature_settings or FeatureSettings()
+        self.orientation = FootprintOrientation(list(footprints))
 
     def match(self, k: int, le: LidarEpoch, d_ep_fr: np.ndarray, T_enu_body_guess: gtsam.Pose3,
               search_m: float = 0.0, free_enu: np.ndarray | None = None) -> PriorMatch | None:
@@ -126,7 +206,9 @@ class CityModelMatcher:
             if sig_max > s.max_sigma_m:
                 ok, reason = False, (f"features leave a direction unconstrained (sigma {sig_max:.1f} m "
                                      f"> {s.max_sigma_m} m)")
-
+        if ok:
+            cov = cov + self.orientation.covariance(m.T_map_lidar[:2, 3], s.radius_m,
+                                                    np.radians(self.cov_model.rotation_sigma_deg))
         return PriorMatch(k, ok, reason, T_map_body[:3, 3].copy(), cov, m.info_map,
                           np.asarray(T_enu_body_guess.translation()), m.fitness, m.rmse_m, m.jump_m,
                           m.n_features, time.perf_counter() - t_start)
@@ -196,4 +278,4 @@ def freed_match(matcher: CityModelMatcher, k: int, lidar, le: LidarEpoch, d_ep_f
 
 
 __all__ = ["scan_free_directions", "free_degenerate_directions", "match_free_directions", "freed_match",
-           "PriorMatch", "CityModelMatcher"]
+           "FootprintOrientation", "polygon_centroid", "PriorMatch", "CityModelMatcher"]

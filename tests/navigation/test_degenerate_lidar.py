@@ -1,5 +1,6 @@
 """What the navigators make of LiDAR that does not constrain every direction (issue 18): the
-scan-to-model match kept to its guess along a free direction (deterministic, whatever ICP slid)."""
+scan-to-model match kept to its guess along a free direction (deterministic, whatever ICP slid),
+and the map's footprint orientation error in the match covariance."""
 
 from __future__ import annotations
 
@@ -7,9 +8,10 @@ import gtsam
 import numpy as np
 import pytest
 
+from pgnss_graph.citymodel.footprints import Footprint, rectangle
 from pgnss_graph.lidar.features import extract_features
 from pgnss_graph.navigation.lidar import LidarEpoch
-from pgnss_graph.navigation.matching import CityModelMatcher
+from pgnss_graph.navigation.matching import CityModelMatcher, FootprintOrientation, polygon_centroid
 from tests.citymodel.test_scan_matching import CORRIDOR, _pose, simulate_scan
 
 
@@ -27,3 +29,21 @@ def test_a_corridor_match_keeps_the_guess_along_the_corridor():
     assert p[0, 0] == pytest.approx(6.0, abs=0.05)  # along the corridor: the guess
     assert abs(p[0, 1]) < 0.05  # across it: the walls
     assert p[0, 2] == pytest.approx(1.8, abs=0.05)  # in height: the ground
+
+
+def test_footprint_orientation_error_grows_along_a_long_wall():
+    """A 400 m block south of the road: beside its middle a turned footprint barely moves the
+    wall there, 150 m from it the wall moves by 150 m x the angle; along the wall nothing."""
+    block = [Footprint(rectangle(0.0, -10.0, 400.0, 12.0), 0.0, 30.0, "block")]
+    fo = FootprintOrientation(block)
+    sig = np.radians(1.0)
+    mid = fo.covariance(np.array([0.0, 0.0]), 50.0, sig)
+    end = fo.covariance(np.array([150.0, 0.0]), 50.0, sig)
+    assert np.sqrt(mid[1, 1]) < 0.05
+    assert np.sqrt(end[1, 1]) == pytest.approx(150.0 * sig, rel=0.05)
+    assert end[0, 0] == pytest.approx(0.0, abs=1e-9) and end[2, 2] == 0.0
+    # the wall's back side and walls out of reach add nothing; a small building little
+    assert np.allclose(fo.covariance(np.array([150.0, -30.0]), 5.0, sig), 0.0)
+    small = FootprintOrientation([Footprint(rectangle(0.0, -10.0, 20.0, 12.0), 0.0, 30.0, "small")])
+    assert np.sqrt(np.linalg.eigvalsh(small.covariance(np.array([8.0, 0.0]), 50.0, sig)).max()) < 0.2
+    assert polygon_centroid(block[0].xy_m) == pytest.approx([0.0, -10.0])
