@@ -224,17 +224,22 @@ class Navigator:
             return [out]
         j = est.k + 1  # the state this epoch becomes
         # 1. prediction
-        rel = None
+        rel, odo_pose, P_pred = None, None, None
         if started:
             dt = ep.t_s - self._t_last
             if dt <= 0:
                 raise SolverError(f"GNSS epochs must come in time order (t={ep.t_s} after {self._t_last})")
             if self.lidar is not None and self.s.odometry:
                 rel = self.lidar.relative(self._k_last, self._t_last, k, ep.t_s)
-            guess = est.last.pose.compose(rel.T_prev_curr) if rel is not None else est.predict_pose(dt)
+            if rel is not None:
+                odo_pose = est.last.pose.compose(rel.T_prev_curr)
+                guess, P_pred = predict_with_odometry(est.last.pose, rel, est.predict_pose(dt),
+                                                      self.s.graph.accel_psd_m2_s3 * dt ** 3 / 3.0)
+            else:
+                guess = est.predict_pose(dt)
         else:
             guess = initial_guesses([ep], self.builder)[0].pose
-        sigma_h = self._predicted_sigma(rel, ep.t_s)
+        sigma_h = self._predicted_sigma(rel, ep.t_s, P_pred)
         # 2. front end at the prediction
         R_att = guess.rotation().matrix()
         ahrs = self.imu.orientation_at(ep.t_s) if self.s.ahrs_attitude else None
@@ -252,7 +257,7 @@ class Navigator:
         if rel is not None:
             # the odometry joins only if the epoch's GNSS does not side with the motion model against it
             cv = est.predict_pose(dt)
-            v_odo = self._test_odometry(k, rel, used, guess, cv, dt)
+            v_odo = self._test_odometry(k, rel, used, odo_pose, cv, dt)
             if v_odo.accepted:
                 graph.add(lidar_odometry_factor(K.X(est.last.k), K.X(j), rel.T_prev_curr, rel.covariance_6x6))
             else:
@@ -315,12 +320,15 @@ class Navigator:
         relative = R @ rel.covariance_6x6[3:, 3:] @ R.T + q * np.eye(3)
         return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative, rel.free_frames)
 
-    def _predicted_sigma(self, rel, t_s: float) -> float:
+    def _predicted_sigma(self, rel, t_s: float, P_pred: np.ndarray | None = None) -> float:
         """Horizontal standard deviation (m) of the predicted antenna: the last estimate's,
-        grown over the interval (slowly with odometry); the start-up value before the first."""
+        grown over the interval (by the odometry's and the motion model's combined uncertainty
+        ``P_pred`` where there is odometry); the start-up value before the first."""
         if self._sigma_h is None:
             return self.s.init_sigma_h_m
         dt = t_s - self._t_last
+        if rel is not None and P_pred is not None:
+            return float(np.sqrt(self._sigma_h ** 2 + 0.5 * np.trace(P_pred[:2, :2])))
         q = 0.01 if rel is not None else self.s.graph.accel_psd_m2_s3 * dt * dt / 3.0
         return float(np.sqrt(self._sigma_h ** 2 + q * dt))
 
@@ -378,6 +386,31 @@ class Navigator:
         return Trajectory.from_estimates(hist, self.platform.frame, name)
 
 
+def predict_with_odometry(last: gtsam.Pose3, rel: RelativePose, motion: gtsam.Pose3,
+                          motion_var_m2: float) -> tuple[gtsam.Pose3, np.ndarray]:
+    """The pose at the epoch from the last estimate: the odometry's prediction where its
+    registrations constrain the motion, the motion model's ``motion`` (its position variance
+    ``motion_var_m2`` per axis over the interval) where they leave it free; and the (3, 3) ENU
+    covariance of that position about the last estimate.
+
+    Both predictions start from the same last estimate, so its uncertainty cancels: the two
+    positions are weighted by their own covariances over the interval alone (the odometry's
+    translation block rotated into ENU). The rotation is the odometry's. Along a free direction
+    (``lidar.degeneracy``) the odometry's position is wherever KISS-ICP drifted to (a corridor:
+    10 m behind after a second), and a prediction there would place the NLOS decisions and the
+    scan-to-model match at the wrong point.
+    """
+    odo = last.compose(rel.T_prev_curr)
+    R = last.rotation().matrix()
+    P_o = R @ rel.covariance_6x6[3:, 3:] @ R.T
+    P_m = motion_var_m2 * np.eye(3)
+    p_o, p_m = np.asarray(odo.translation()), np.asarray(motion.translation())
+    K = P_m @ np.linalg.inv(P_m + P_o)
+    p = p_m + K @ (p_o - p_m)
+    P = (np.eye(3) - K) @ P_m
+    return gtsam.Pose3(odo.rotation(), gtsam.Point3(*p)), 0.5 * (P + P.T)
+
+
 def residual_scale(ep: GnssEpoch, antenna_ecef_m: np.ndarray, single_differences: bool) -> float:
     """Robust scale (1.4826 median |z|) of the epoch's clock-free normalised residuals at the
     antenna: pseudoranges (or single differences) minus ranges, each constellation's median
@@ -400,4 +433,4 @@ def residual_scale(ep: GnssEpoch, antenna_ecef_m: np.ndarray, single_differences
     return float(1.4826 * np.median(np.abs(z)))
 
 
-__all__ = ["Navigator", "NavEstimate", "EpochRecord", "residual_scale"]
+__all__ = ["Navigator", "NavEstimate", "EpochRecord", "predict_with_odometry", "residual_scale"]

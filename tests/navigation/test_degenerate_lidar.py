@@ -1,6 +1,7 @@
 """What the navigators make of LiDAR that does not constrain every direction (issue 18): the
 scan-to-model match kept to its guess along a free direction (deterministic, whatever ICP slid),
-and the map's footprint orientation error in the match covariance."""
+the map's footprint orientation error in the match covariance, and the prediction that takes
+the odometry only where its registrations constrain the motion."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ import pytest
 
 from pgnss_graph.citymodel.footprints import Footprint, rectangle
 from pgnss_graph.lidar.features import extract_features
+from pgnss_graph.lidar.odometry import RelativePose
 from pgnss_graph.navigation.lidar import LidarEpoch
 from pgnss_graph.navigation.matching import CityModelMatcher, FootprintOrientation, polygon_centroid
+from pgnss_graph.navigation.navigator import predict_with_odometry
 from tests.citymodel.test_scan_matching import CORRIDOR, _pose, simulate_scan
 
 
@@ -47,3 +50,28 @@ def test_footprint_orientation_error_grows_along_a_long_wall():
     small = FootprintOrientation([Footprint(rectangle(0.0, -10.0, 20.0, 12.0), 0.0, 30.0, "small")])
     assert np.sqrt(np.linalg.eigvalsh(small.covariance(np.array([8.0, 0.0]), 50.0, sig)).max()) < 0.2
     assert polygon_centroid(block[0].xy_m) == pytest.approx([0.0, -10.0])
+
+
+def _rel(t_m, cov_trans) -> RelativePose:
+    C = np.zeros((6, 6))
+    C[:3, :3] = np.eye(3) * 1e-6
+    C[3:, 3:] = cov_trans
+    return RelativePose(0, 1, gtsam.Pose3(gtsam.Rot3.Yaw(0.1), np.asarray(t_m, float)), C, 0.0, 10)
+
+
+def test_prediction_takes_the_odometry_where_it_constrains_and_the_motion_model_where_not():
+    last = gtsam.Pose3(gtsam.Rot3.Yaw(np.pi / 2), np.array([100.0, 50.0, 2.0]))  # heading North
+    motion = gtsam.Pose3(last.rotation(), np.array([100.0, 60.0, 2.0]))  # 10 m North
+    # a corridor along the body's x (North here): KISS-ICP stood still along it, 0.5 m sideways
+    corridor = _rel([0.0, 0.5, 0.0], np.diag([100.0 ** 2, 0.01, 0.01]))
+    pose, P = predict_with_odometry(last, corridor, motion, 1.0 / 3.0)
+    p = np.asarray(pose.translation())
+    assert p[1] == pytest.approx(60.0, abs=0.01)  # along the corridor: the motion model
+    assert p[0] == pytest.approx(100.0 - 0.5, abs=0.05)  # across it: the odometry (body y = West)
+    assert np.sqrt(P[1, 1]) == pytest.approx(np.sqrt(1.0 / 3.0), rel=0.01) and np.sqrt(P[0, 0]) < 0.11
+    assert gtsam.Rot3.Logmap(last.rotation().between(pose.rotation()))[2] == pytest.approx(0.1)
+    # a well-constrained interval is the odometry's
+    street = _rel([9.0, 0.2, 0.0], np.eye(3) * 0.05 ** 2)
+    pose, _ = predict_with_odometry(last, street, motion, 1.0 / 3.0)
+    assert np.asarray(pose.translation()) == pytest.approx(np.asarray(last.compose(street.T_prev_curr).translation()),
+                                                          abs=0.1)
