@@ -186,6 +186,13 @@ class OdometryGate:
         self.verdicts.append(v)
         return v
 
+    def reject(self, k: int, degeneracy: float, nis: float, threshold: float, reason: str,
+               free_frames: int = 0) -> OdometryVerdict:
+        """Record an interval another test rejected (the UKF's NIS against its own prediction)."""
+        v = OdometryVerdict(k, REJECTED, nis, threshold, degeneracy, np.full(2, np.nan), reason, free_frames > 0)
+        self.verdicts.append(v)
+        return v
+
     def summary(self) -> dict:
         """Counts and the rejected intervals, for ``metrics.json`` and the report."""
         st = [v.status for v in self.verdicts]

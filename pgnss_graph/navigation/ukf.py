@@ -193,11 +193,22 @@ class UkfNavigator:
         before = copy.deepcopy(self.ukf) if odo is not None else None
         odo_info = None
         if odo is not None:
-            odo_info = self.ukf.update_odometry(odo.T_prev_curr, odo.covariance_6x6)
+            odo_info = self.ukf.update_odometry(odo.T_prev_curr, odo.covariance_6x6,
+                                                gate_probability=s.gate_probability)
             self._note(odo_info, "odometry")
         dec, ep, pm, le, d_ep_fr, lost = self._front_end(ep0, k)
         verdict = None
-        if before is not None:
+        if before is not None and odo_info is not None and not odo_info.accepted:
+            # the prediction (IMU attitude, motion model) itself contradicts the interval
+            from scipy.stats import chi2
+
+            thr = float(chi2.ppf(s.gate_probability, 6)) if s.gate_probability is not None else float("inf")
+            verdict = self.odometry_gate.reject(
+                k, odo.degeneracy, odo_info.nis, thr, f"inconsistent with the filter's prediction: NIS "
+                f"{odo_info.nis:.1f} > {thr:.1f} (6 dof)", odo.free_frames)
+            self.counts["odometry_rejected"] += 1
+            rel = None
+        elif before is not None:
             verdict = self._test_odometry(k, before, ep, odo)
             if not verdict.accepted:
                 # bridged by the IMU / motion model: the epoch again from the prediction, with

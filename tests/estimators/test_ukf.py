@@ -544,3 +544,36 @@ def test_static_start_covers_the_scatter_of_the_averaged_fixes():
     spread = np.std(np.array([b[1] for b in wide]), axis=0)
     assert np.allclose(sig["wide"], np.maximum(s.init_pos_sigma_m, 3.0 * spread))
     assert sig["wide"][2] > 200.0
+
+
+# ---------------------------------------------------------------------------------------------
+# 6. Odometry the IMU contradicts
+# ---------------------------------------------------------------------------------------------
+def test_odometry_that_turns_the_wrong_way_is_rejected_against_the_imu():
+    """One interval's registration turned 30 deg the wrong way (KISS-ICP on an open square): the
+    IMU-driven prediction contradicts it, the update is refused and the attitude stays right."""
+    from pgnss_graph.navigation.odometry_gate import REJECTED
+
+    s = UkfSettings()
+    run = _simulate(6, duration_s=12.0, settings=s)
+    _, clean = run_ukf(run, run.imu, s)
+    k_bad = 8
+    o = run.odo[k_bad]
+    run.odo[k_bad] = dataclasses.replace(
+        o, T_prev_curr=o.T_prev_curr.compose(gtsam.Pose3(gtsam.Rot3.Yaw(np.radians(30.0)), np.zeros(3))))
+    u, est = run_ukf(run, run.imu, s)
+    v = {r.k: r.odometry_verdict for r in u.records if r.odometry_verdict is not None}
+    assert v[k_bad].status == REJECTED and "filter's prediction" in v[k_bad].reason
+    assert sum(x.status == REJECTED for x in v.values()) == 1 and u.counts["odometry_rejected"] == 1
+
+    def yaw_err(tr):
+        return np.degrees([abs(gtsam.Rot3.Logmap(run.pose[k].rotation().between(
+            gtsam.Rot3.Quaternion(q[3], q[0], q[1], q[2])))[2]) for k, q in enumerate(tr.quat_xyzw) if k >= k_bad])
+
+    assert yaw_err(est).max() < yaw_err(clean).max() + 0.5  # as without the bad interval
+    err, _ = _errors(run, est)
+    assert np.abs(err[k_bad:]).max() < 1.0
+    # a non-finite interval is never applied either
+    run.odo[k_bad] = dataclasses.replace(o, T_prev_curr=gtsam.Pose3(gtsam.Rot3(), np.full(3, np.nan)))
+    u, est = run_ukf(run, run.imu, s)
+    assert u.counts["resets"] == 0 and est.available[2:].all()

@@ -265,12 +265,16 @@ class Ukf(SigmaPointFilter):
 
     # -- measurement updates -------------------------------------------------------------------
     def update_odometry(self, T_prev_curr: gtsam.Pose3, cov6: np.ndarray,
-                        pose_prev: gtsam.Pose3 | None = None) -> UpdateInfo:
+                        pose_prev: gtsam.Pose3 | None = None, gate_probability: float | None = None) -> UpdateInfo:
         """LiDAR odometry S(26)-(27): relative body pose from the previous epoch.
 
         Uses the cloned previous pose (:meth:`clone_pose`) unless ``pose_prev`` is given, in
         which case that pose is held fixed (the paper's literal form; over-confident).
         ``cov6`` is in the Pose3 tangent [rot (rad), trans (m)] of the previous body frame.
+        ``gate_probability``: rejected (state unchanged) when the NIS against the prediction
+        exceeds that chi-square quantile (6 dof): the IMU's attitude sees a registration that
+        turned the wrong way (KISS-ICP on the 16-beam open area: 11-41 deg in 7 of 81 intervals,
+        with a stated 1-2 deg), which no position test can while the translation is free.
         """
         T_meas = T_prev_curr
         if pose_prev is not None:
@@ -283,7 +287,8 @@ class Ukf(SigmaPointFilter):
             def h(x: State) -> np.ndarray:
                 return between_error(clone_pose_of(x), pose_of(x), T_meas)
 
-        return self.update(h, np.zeros(6), np.asarray(cov6, float), label="odometry")
+        return self.update(h, np.zeros(6), np.asarray(cov6, float), gate_probability=gate_probability,
+                           label="odometry")
 
     def update_position_prior(self, p_body_enu_m: np.ndarray, cov_enu_m2: np.ndarray,
                               gate_probability: float | None = None) -> UpdateInfo:

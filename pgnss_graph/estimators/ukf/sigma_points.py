@@ -258,6 +258,8 @@ class SigmaPointFilter:
             nis = float(nu @ np.linalg.solve(S, nu))
         except np.linalg.LinAlgError:
             return UpdateInfo(zhat, nu, S, float("inf"), False, label)
+        if not np.isfinite(nis):  # a non-finite measurement or prediction: never applied
+            return UpdateInfo(zhat, nu, S, float("inf"), False, label)
         if gate_probability is not None:
             from scipy.stats import chi2
 
