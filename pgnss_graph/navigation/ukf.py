@@ -7,9 +7,11 @@ graph navigator runs it; IMU orientation; GNSS double differences (or clock-elim
 pseudorange differences without a base). The odometry is tested as the graph tests it
 (``navigation.odometry_gate``): the epoch's GNSS fix against the odometry's prediction (the
 cloned pose composed with the interval) and the IMU / motion-model prediction; a rejected
-interval is undone and the epoch runs from the prediction. Nothing looks ahead: the paper's static
-initialisation averages the first ``static_init_s`` of GNSS, and those epochs are reported
-unavailable.
+interval is undone and the epoch runs from the prediction; so is one the filter's own prediction
+(IMU attitude, motion model) contradicts. Nothing looks ahead: the paper's static initialisation
+averages ``static_init_s`` of GNSS fixes, each consistent with its own pseudoranges
+(``filter.snapshot_consistency``: a deep canyon's first fixes can be hundreds of metres off), and
+those epochs are reported unavailable; a start while driving takes the Doppler's velocity.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from ..errors import PgnssError
 from ..estimators.ukf import Ukf, UkfSettings, earth_rate_enu
-from ..estimators.ukf.filter import UpdateInfo, chunks, initial_filter, receiver_clocks
+from ..estimators.ukf.filter import UpdateInfo, chunks, initial_filter, receiver_clocks, snapshot_consistency
 from ..factors.geometry import ecef_T_enu
 from ..gnss.epochs import GnssEpoch
 from ..platform import Platform
@@ -78,6 +80,7 @@ class UkfNavigator:
                        "rejected": 0, "excluded": 0, "resets": 0, "odometry_rejected": 0}
         self.nis: dict[str, list[float]] = {"odometry": [], "city_model": [], "imu_orientation": [], "gnss": []}
         self.init_info: dict = {}
+        self._inconsistent = 0  # start-up fixes refused (inconsistent with their own pseudoranges)
         self.odometry_gate = OdometryGate(front.fusion.odometry_gate, front.fusion.odometry.degenerate_below)
         from ..estimators.gnss_graph import GnssGraphBuilder
 
@@ -170,8 +173,10 @@ class UkfNavigator:
         just_started = False
         rel = None
         if self.ukf is None:
-            if np.isfinite(ep0.spp_ecef_m).all():
+            if np.isfinite(ep0.spp_ecef_m).all() and self._start_fix_ok(ep0):
                 self._buf.append((ep0.t_s, frame.to_enu(ep0.spp_ecef_m)))
+            else:
+                self._buf = []  # the start averages consecutive consistent fixes only
             if self.lidar is not None and self._t_last is not None:
                 rel = self.lidar.relative(k - 1, self._t_last, k, ep0.t_s)
             self._t_last = ep0.t_s
@@ -180,6 +185,7 @@ class UkfNavigator:
                                      lever, self.omega_ie)
                 if out is not None:
                     self.ukf, self.init_info = out
+                    self.init_info["inconsistent_fixes"] = self._inconsistent
                     just_started = True
             if self.ukf is None:
                 self.records.append(EpochRecord(k, None, ep0, None, None, rel, None, None, None))
@@ -238,6 +244,15 @@ class UkfNavigator:
         return NavEstimate(k, float(t), "fix" if ep.n else "predicted", False, frame.to_ecef(ant_enu),
                            np.asarray(pose.translation()), np.array([q.x(), q.y(), q.z(), q.w()]), ukf.v,
                            ant_cov, clocks, dec, int(ep.n), time.perf_counter() - t_start)
+
+    def _start_fix_ok(self, ep: GnssEpoch) -> bool:
+        """A snapshot fix the filter may start from (``UkfSettings.init_consistency_probability``)."""
+        p = self.s.init_consistency_probability
+        if p is None:
+            return True
+        ok, q, dof = snapshot_consistency(ep, p, self.s.init_min_redundancy)
+        self._inconsistent += int(not ok)
+        return ok
 
     def _front_end(self, ep0, k: int):
         """The city-model match and the NLOS decisions at the filter's current pose (predicted,

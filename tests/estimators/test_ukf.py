@@ -547,8 +547,65 @@ def test_static_start_covers_the_scatter_of_the_averaged_fixes():
 
 
 # ---------------------------------------------------------------------------------------------
-# 6. Odometry the IMU contradicts
+# 6. Start-up from consistent fixes, a start while driving, odometry the IMU contradicts
 # ---------------------------------------------------------------------------------------------
+def _with_doppler(run: _Run) -> _Run:
+    """The epochs' pseudorange rates from the true antenna velocity (a heading and a speed)."""
+    for k, ep in enumerate(run.epochs):
+        if 0 < k < len(run.epochs) - 1:
+            v_enu = (run.ant_enu[k + 1] - run.ant_enu[k - 1]) / 2.0
+            los = ep.sat_pos_ecef_m - FRAME.to_ecef(run.ant_enu[k])
+            los /= np.linalg.norm(los, axis=1, keepdims=True)
+            ep.rate_m_s = -los @ (FRAME.R_enu_ecef.T @ v_enu)
+    return run
+
+
+def test_snapshot_consistency_flags_an_nlos_fix_and_needs_redundancy():
+    from pgnss_graph.estimators.ukf.filter import snapshot_consistency
+
+    rng = np.random.default_rng(11)
+    ep = _epoch(np.array([3.0, 4.0, 1.0]), 0, rng)
+    ok, q, dof = snapshot_consistency(ep, 0.99)
+    assert ok and dof == 9 - 3 - 2 and q < 15.0  # nine satellites, two clocks
+    bad = dataclasses.replace(ep, pr_m=ep.pr_m.copy())
+    bad.pr_m[4] += 60.0  # one reflected signal
+    ok, q, _ = snapshot_consistency(bad, 0.99)
+    assert not ok and q > 100.0
+    # five satellites leave no redundancy to test with (G: 3, C: 2 -> 5 - 5 = 0)
+    few = dataclasses.replace(ep, pr_m=np.where(np.arange(ep.n) < 3, ep.pr_m, np.nan))
+    few.pr_m[5:7] = ep.pr_m[5:7]
+    ok, _, dof = snapshot_consistency(few, 0.99)
+    assert not ok and dof == 0
+    # the test re-solves the epoch: a snapshot position off by metres is not held against it
+    moved = dataclasses.replace(ep, spp_ecef_m=ep.spp_ecef_m + 8.0)
+    assert snapshot_consistency(moved, 0.99)[0]
+
+
+def test_start_waits_for_consistent_fixes_and_takes_the_doppler_when_moving():
+    """The first six fixes carry a 150 m reflection and sit 300 m too high (the 16-beam canyon's
+    start): the filter starts only once two seconds of fixes agree with their own pseudoranges,
+    by then driving, with the Doppler's velocity (an accelerometer cannot tell a steady speed
+    from standing still); started from the first fixes it is hundreds of metres off."""
+    s = UkfSettings()
+    run = _with_doppler(_simulate(5, duration_s=14.0, settings=s))
+    n_bad = 6
+    for k in range(n_bad):
+        ep = run.epochs[k]
+        ep.pr_m[2] += 150.0
+        ep.spp_ecef_m = FRAME.to_ecef(run.ant_enu[k] + np.array([40.0, 25.0, 300.0]))
+    u, est = run_ukf(run, run.imu, s)
+    first = int(np.argmax(est.available))
+    assert first == n_bad + 2 and est.available[first:].all()
+    assert u.init_info["inconsistent_fixes"] == n_bad and not u.init_info["static"]
+    v_true = (run.ant_enu[first + 1] - run.ant_enu[first - 1]) / 2.0
+    assert np.linalg.norm(est.vel_enu_m_s[first] - v_true) < 0.5 and np.linalg.norm(v_true) > 3.0
+    err, _ = _errors(run, est)
+    assert np.abs(err[first:]).max() < 10.0 and np.abs(err[-3:]).max() < 2.0
+    _, est0 = run_ukf(run, run.imu, s.model_copy(update={"init_consistency_probability": None}))
+    err0, _ = _errors(run, est0)
+    assert est0.available[2] and np.abs(err0[2]).max() > 100.0
+
+
 def test_odometry_that_turns_the_wrong_way_is_rejected_against_the_imu():
     """One interval's registration turned 30 deg the wrong way (KISS-ICP on an open square): the
     IMU-driven prediction contradicts it, the update is refused and the attitude stays right."""

@@ -127,8 +127,8 @@ def test_graph_rejects_an_injected_odometry_jump(short, gnss_only):
 
 
 def test_ukf_rejects_the_same_jump(short):
-    """The UKF on this 30 s drive is still converging from its static start (about 8 m): the jump
-    must leave it where it is without the jump."""
+    """The UKF on this 30 s drive starts at epoch 5 (its first fixes consistent with their own
+    pseudoranges): the jump must leave it where it is without the jump."""
     def run(jump: bool):
         lid = short.recorded_lidar()
         u = pg.ukf(short, lidar=JumpingLidar(lid, K_JUMP, JUMP_M) if jump else lid)

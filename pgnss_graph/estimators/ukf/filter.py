@@ -391,13 +391,58 @@ def receiver_clocks(ep: GnssEpoch, ant_ecef: np.ndarray, systems: Sequence[str])
     return out
 
 
+def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int = 2,
+                         iterations: int = 5) -> tuple[bool, float, int]:
+    """Is the epoch's snapshot fix consistent with its own pseudoranges? (ok, q, dof).
+
+    The least-squares fix of the epoch's pseudoranges (position and one clock per
+    constellation, from ``spp_ecef_m``, weights ``1 / pr_sigma_m^2``) and the chi-square test of
+    its weighted residual sum q against ``probability`` with dof = measurements - 3 - clocks;
+    not consistent with fewer than ``min_redundancy`` degrees of freedom (nothing to test) or
+    without a fix. A fix in a deep canyon with an NLOS signal in it fails: the 16-beam canyon's
+    first twelve fixes (140-350 m off) gave q = 56-218 on 3-8 dof, the first that passed was 4 m
+    off.
+    """
+    if not np.isfinite(ep.spp_ecef_m).all() or ep.n == 0:
+        return False, float("nan"), 0
+    ok = np.isfinite(ep.pr_m) & np.isfinite(ep.pr_sigma_m) & (ep.pr_sigma_m > 0)
+    systems = sorted({str(x) for x in ep.system[ok]})
+    dof = int(ok.sum()) - 3 - len(systems)
+    if dof < max(min_redundancy, 1):
+        return False, float("nan"), dof
+    from scipy.stats import chi2
+
+    from ...gnss.geometry import range_gradient
+
+    sats, pr, w = ep.sat_pos_ecef_m[ok], ep.pr_m[ok] + C_M_S * ep.sat_clk_s[ok], 1.0 / ep.pr_sigma_m[ok]
+    col = np.array([systems.index(str(x)) for x in ep.system[ok]])
+    x = np.asarray(ep.spp_ecef_m, float).copy()
+    rng, _ = geometric_range_m(sats, x)
+    c = np.array([np.median((pr - rng)[col == j]) for j in range(len(systems))])
+    for _ in range(iterations):
+        rng, los = geometric_range_m(sats, x)
+        r = pr - rng - c[col]
+        H = np.zeros((len(pr), 3 + len(systems)))
+        H[:, :3] = range_gradient(sats, los)
+        H[np.arange(len(pr)), 3 + col] = 1.0
+        dx = np.linalg.lstsq(H * w[:, None], r * w, rcond=None)[0]
+        x, c = x + dx[:3], c + dx[3:]
+        if np.linalg.norm(dx[:3]) < 1e-4:
+            break
+    rng, _ = geometric_range_m(sats, x)
+    q = float(np.sum(((pr - rng - c[col]) * w) ** 2))
+    return bool(q <= chi2.ppf(probability, dof)), q, dof
+
+
 def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], ep: GnssEpoch, k: int,
                    imu: ImuStream | None, rel: RelativePose | None, frame: EnuFrame, lever: np.ndarray,
                    omega_ie: np.ndarray) -> tuple[Ukf, dict] | None:
     """The paper's static initialisation: averaged GNSS position, gravity -> roll/pitch, mean gyro
     -> gyro bias (when static); yaw from the IMU orientation, else from the first motion
     (Doppler velocity, or the GNSS displacement) with the body-frame direction of motion from
-    the odometry (default: forward). None while no heading is available yet."""
+    the odometry (default: forward). A start while moving (the Doppler says so, whatever the
+    accelerometers) takes the Doppler's velocity and, with an IMU orientation, its roll and pitch
+    too. None while no heading is available yet."""
     s = settings
     t0, t1 = buf[0][0], ep.t_s
     info: dict = {"epoch": k}
@@ -435,9 +480,20 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
     if rel is not None and np.linalg.norm(rel.T_prev_curr.translation()[:2]) > 0.2:
         tb = rel.T_prev_curr.translation()
         body_dir = float(np.arctan2(tb[1], tb[0]))
+    moving = vel is not None and float(np.hypot(vel[0], vel[1])) >= s.heading_min_speed_m_s
     if R_meas is not None:
         yaw = float(gtsam.Rot3(R_meas).yaw())
         info["heading"] = "imu_orientation"
+        if moving:
+            # a start while driving (the first consistent fixes can come late): accelerometers
+            # cannot tell a steady speed from standing still, the Doppler can
+            static, v0 = False, vel.copy()
+        if not static:
+            # gravity is no level reference under acceleration (1.6 m/s^2 tilts it by 9 deg, and
+            # q_ig would take that for the AHRS's mounting): the AHRS attitude itself
+            r_ypr = gtsam.Rot3(R_meas).ypr()
+            pitch, roll = float(r_ypr[1]), float(r_ypr[2])
+            rp_sigma = s.init_roll_pitch_sigma_rad
     elif vel is not None and np.hypot(vel[0], vel[1]) >= s.heading_min_speed_m_s:
         speed = float(np.hypot(vel[0], vel[1]))
         yaw = float(np.arctan2(vel[1], vel[0])) - body_dir
