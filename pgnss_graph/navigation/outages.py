@@ -55,10 +55,23 @@ class OutageBridge:
 
     def times(self, t_last_s: float, t_now_s: float, in_outage: bool, gnss: bool) -> list[float]:
         """Times of the predicted states an event at ``t_now_s`` calls for: its own time when it
-        shows an epoch missing, or for a GNSS epoch (``gnss``) the grid between (see ``grid``)."""
+        shows an epoch missing, or for a GNSS epoch (``gnss``) the grid between (see ``grid``).
+        An event stamped on the GNSS grid itself calls for none: the epoch of that time may
+        follow it with the same stamp (IMU samples on whole seconds came before the epoch of the
+        same second, which then found a predicted state at its own time)."""
         if gnss:
             return self.grid(t_last_s, t_now_s, in_outage)
-        return [t_now_s] if self.due(t_last_s, t_now_s, in_outage) else []
+        if not self.due(t_last_s, t_now_s, in_outage) or self.on_grid(t_now_s):
+            return []
+        return [t_now_s]
+
+    def on_grid(self, t_s: float, tol_s: float = 1e-6) -> bool:
+        """Whether ``t_s`` is a time a GNSS epoch would carry (the last epoch plus whole intervals)."""
+        iv = self.interval_s
+        if iv is None or self._t_real is None:
+            return False
+        n = round((t_s - self._t_real) / iv)
+        return n >= 1 and abs(t_s - (self._t_real + n * iv)) <= tol_s
 
     def grid(self, t_last_s: float, t_epoch_s: float, in_outage: bool) -> list[float]:
         """Predicted times on the GNSS grid between the last state and a GNSS epoch at

@@ -38,6 +38,10 @@ def test_outage_bridge_says_when_an_epoch_is_missing():
     assert b.grid(103.0, 104.5, False) == []
     b.on_epoch(150.0)  # the step across an outage does not move the learnt interval
     assert b.interval_s == 1.0
+    # an event on the grid waits for the epoch that may come with its stamp; just after, it is due
+    assert b.times(150.0, 152.0, False, gnss=False) == []
+    assert b.times(150.0, 152.01, False, gnss=False) == [152.01]
+    assert b.times(150.0, 151.75, False, gnss=False) == [151.75]
 
 
 def _sub(tr: Trajectory, mask: np.ndarray) -> Trajectory:
