@@ -16,7 +16,11 @@ where a singular system goes). Such directions are remapped to the guess before 
 The stated covariance adds the map's own orientation error (:class:`FootprintOrientation`): the
 calibrated floor is a per-match error of the size of the footprints' offsets, but a footprint
 turned by an angle moves each of its walls by that angle times the wall's distance from the
-footprint's centre, the same at every epoch beside it.
+footprint's centre, the same at every epoch beside it. And because a footprint's error is the
+same at every epoch, the matches that see the same footprints are not independent: n earlier
+matches of them within the smoother's window (share-weighted) inflate the map's part of a new
+match's covariance by 1 + n, so that a street of matches against one wrongly mapped building
+weighs about what one match does against the GNSS, not n times that.
 """
 
 from __future__ import annotations
@@ -95,26 +99,40 @@ class FootprintOrientation:
         self.centre = np.vstack(c)[ok] if c else np.zeros((0, 2))
         self.footprint = np.concatenate(f)[ok] if f else np.zeros(0, int)
 
-    def covariance(self, xy: np.ndarray, radius_m: float, sigma_rad: float) -> np.ndarray:
-        """(3, 3) ENU covariance (horizontal block) of a match at ``xy`` from the footprints'
-        orientation errors of ``sigma_rad``."""
-        out = np.zeros((3, 3))
-        if sigma_rad <= 0 or len(self.p0) == 0:
-            return out
+    def _seen(self, xy: np.ndarray, radius_m: float):
+        """The walls a match at ``xy`` fits: (indices, their length within ``radius_m``, the
+        middle of that part), facing it."""
         q = np.asarray(xy, float)[:2]
         u = np.clip(np.einsum("ij,ij->i", q - self.p0, self.t), 0.0, self.length)
         foot = self.p0 + u[:, None] * self.t
         dist = np.linalg.norm(q - foot, axis=1)
         facing = np.einsum("ij,ij->i", q - foot, self.n) > 0
         half = np.sqrt(np.maximum(radius_m ** 2 - dist ** 2, 0.0))
-        w = np.minimum(self.length, u + half) - np.maximum(0.0, u - half)
-        use = facing & (dist <= radius_m) & (w > 0)
-        if not use.any():
+        lo, hi = np.maximum(0.0, u - half), np.minimum(self.length, u + half)
+        use = np.flatnonzero(facing & (dist <= radius_m) & (hi > lo))
+        mid = self.p0[use] + (0.5 * (lo[use] + hi[use]))[:, None] * self.t[use]
+        return use, (hi - lo)[use], mid
+
+    def shares(self, xy: np.ndarray, radius_m: float) -> dict[int, float]:
+        """Footprint index -> its share of the walls a match at ``xy`` fits (sum 1; empty: none)."""
+        use, w, _ = self._seen(xy, radius_m)
+        out: dict[int, float] = {}
+        for f, x in zip(self.footprint[use], w):
+            out[int(f)] = out.get(int(f), 0.0) + float(x)
+        tot = sum(out.values())
+        return {f: x / tot for f, x in out.items()} if tot > 0 else {}
+
+    def covariance(self, xy: np.ndarray, radius_m: float, sigma_rad: float) -> np.ndarray:
+        """(3, 3) ENU covariance (horizontal block) of a match at ``xy`` from the footprints'
+        orientation errors of ``sigma_rad``."""
+        out = np.zeros((3, 3))
+        if sigma_rad <= 0 or len(self.p0) == 0:
             return out
-        mid = self.p0[use] + (0.5 * (np.minimum(self.length[use], u[use] + half[use])
-                                     + np.maximum(0.0, u[use] - half[use])))[:, None] * self.t[use]
+        use, w, mid = self._seen(xy, radius_m)
+        if use.size == 0:
+            return out
         lever = np.einsum("ij,ij->i", mid - self.centre[use], self.t[use])
-        n, w = self.n[use], w[use]
+        n = self.n[use]
         A = np.einsum("i,ij,ik->jk", w, n, n)
         G = np.zeros((2, 2))
         for fi in np.unique(self.footprint[use]):
@@ -139,18 +157,31 @@ def polygon_centroid(xy: np.ndarray) -> np.ndarray:
 
 class CityModelMatcher:
     """Scan-to-model ICP of an epoch's scan from a pose guess, gated, with the calibrated
-    feature covariance and the map's orientation error (:class:`FootprintOrientation`). The
-    matched LiDAR pose belongs to the frame's reference time and is moved to the epoch time
-    along the odometry before it becomes a body-position prior."""
+    feature covariance and the map's orientation error (:class:`FootprintOrientation`), the
+    map's part inflated by the matches of the same footprints within ``window_s`` (None: each
+    match on its own). The matched LiDAR pose belongs to the frame's reference time and is moved
+    to the epoch time along the odometry before it becomes a body-position prior."""
 
     def __init__(self, footprints: list[Footprint], T_body_lidar: np.ndarray,
                  matching: MatchSettings | None = None, covariance: MatchCovarianceModel | None = None,
-                 feature_settings: FeatureSettings | None = None) -> None:
+                 feature_settings: FeatureSettings | None = None, window_s: float | None = None) -> None:
         self.model = ModelCloud(footprints, matching)
         self.T_body_lidar = np.asarray(T_body_lidar, float)
         self.cov_model = covariance or MatchCovarianceModel()
         self.feat_settings = feature_settings or FeatureSettings()
         self.orientation = FootprintOrientation(list(footprints))
+        self.window_s = window_s
+        self._recent: list[tuple[float, dict[int, float]]] = []  # accepted matches: (frame time, shares)
+
+    def shared(self, t_s: float, shares: dict[int, float]) -> float:
+        """Earlier accepted matches within the window that saw the footprints of ``shares``
+        (each weighted by the overlap of the two matches' shares: 1 for the same walls)."""
+        if self.window_s is None:
+            return 0.0
+        if self._recent and t_s < self._recent[-1][0]:
+            self._recent = []  # a new pass over the data (the batch's re-matching)
+        self._recent = [(t, sh) for t, sh in self._recent if t_s - t <= self.window_s]
+        return float(sum(sum(min(x, sh.get(f, 0.0)) for f, x in shares.items()) for t, sh in self._recent if t < t_s))
 
     def match(self, k: int, le: LidarEpoch, d_ep_fr: np.ndarray, T_enu_body_guess: gtsam.Pose3,
               search_m: float = 0.0, free_enu: np.ndarray | None = None) -> PriorMatch | None:
@@ -207,8 +238,14 @@ class CityModelMatcher:
                 ok, reason = False, (f"features leave a direction unconstrained (sigma {sig_max:.1f} m "
                                      f"> {s.max_sigma_m} m)")
         if ok:
-            cov = cov + self.orientation.covariance(m.T_map_lidar[:2, 3], s.radius_m,
-                                                    np.radians(self.cov_model.rotation_sigma_deg))
+            cm = self.cov_model
+            xy = m.T_map_lidar[:2, 3]
+            floor = np.diag([cm.floor_h_m ** 2, cm.floor_h_m ** 2, cm.floor_v_m ** 2])
+            mapped = floor + self.orientation.covariance(xy, s.radius_m, np.radians(cm.rotation_sigma_deg))
+            shares = self.orientation.shares(xy, s.radius_m)
+            cov = cov - floor + (1.0 + self.shared(le.t_ref_s, shares)) * mapped
+            if self.window_s is not None:
+                self._recent.append((le.t_ref_s, shares))
         return PriorMatch(k, ok, reason, T_map_body[:3, 3].copy(), cov, m.info_map,
                           np.asarray(T_enu_body_guess.translation()), m.fitness, m.rmse_m, m.jump_m,
                           m.n_features, time.perf_counter() - t_start)

@@ -129,7 +129,8 @@ class Navigator:
         self.matcher = None
         if settings.city_model_priors and fps and lidar is not None:
             f = settings.fusion
-            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features)
+            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features,
+                                            window_s=g.lag_s)
         r = settings.fusion.prior_robust
         self._prior_kernel = (r.kernel, r.k)
         self.odometry_gate = OdometryGate(settings.fusion.odometry_gate, settings.fusion.odometry.degenerate_below)

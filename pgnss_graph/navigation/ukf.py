@@ -64,7 +64,8 @@ class UkfNavigator:
         self.matcher = matcher
         if matcher is None and front.city_model_priors and fps and lidar is not None:
             f = front.fusion
-            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features)
+            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features,
+                                            window_s=front.graph.lag_s)
         self.lever = np.asarray(platform.lever_arm_m, float)
         self.T_ecef_enu = ecef_T_enu(platform.frame)
         self.omega_ie = earth_rate_enu(platform.frame) if settings.earth_rate else np.zeros(3)

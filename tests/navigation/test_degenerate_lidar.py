@@ -1,7 +1,7 @@
 """What the navigators make of LiDAR that does not constrain every direction (issue 18): the
 scan-to-model match kept to its guess along a free direction (deterministic, whatever ICP slid),
-the map's footprint orientation error in the match covariance, and the prediction that takes
-the odometry only where its registrations constrain the motion."""
+the map's footprint orientation error in the match covariance and the matches that share it,
+and the prediction that takes the odometry only where its registrations constrain the motion."""
 
 from __future__ import annotations
 
@@ -50,6 +50,31 @@ def test_footprint_orientation_error_grows_along_a_long_wall():
     small = FootprintOrientation([Footprint(rectangle(0.0, -10.0, 20.0, 12.0), 0.0, 30.0, "small")])
     assert np.sqrt(np.linalg.eigvalsh(small.covariance(np.array([8.0, 0.0]), 50.0, sig)).max()) < 0.2
     assert polygon_centroid(block[0].xy_m) == pytest.approx([0.0, -10.0])
+
+
+def test_matches_of_the_same_footprints_share_their_map_error():
+    """Three matches of the same corridor a second apart: the map's part of the covariance is
+    1, 2, 3 times its own (the walls' error is the same each time); once the window has passed,
+    once again; without a window each match stands alone."""
+    T_true = _pose(0.0, 0.0, 1.8, 0.0)
+    pts, ring = simulate_scan(CORRIDOR, T_true, columns=1024)
+    feats = extract_features(pts, ring)
+    guess = gtsam.Pose3(gtsam.Rot3(), np.array([0.0, 0.3, 0.0]))
+
+    def across(matcher, t):
+        le = LidarEpoch(0, t, t, scan_m=pts.astype(np.float32), features=feats)
+        m = matcher.match(1, le, np.eye(4), guess)
+        assert m.ok
+        return m.cov_enu_m2[1, 1]
+
+    m = CityModelMatcher(CORRIDOR, np.eye(4), window_s=20.0)
+    v = [across(m, t) for t in (0.0, 1.0, 2.0, 40.0)]
+    step = v[1] - v[0]
+    assert step > 0.5 and v[2] - v[1] == pytest.approx(step, rel=0.01)  # + the map's part each time
+    assert v[3] == pytest.approx(v[0], rel=0.01)  # out of the window
+    alone = CityModelMatcher(CORRIDOR, np.eye(4))
+    assert [across(alone, t) for t in (0.0, 1.0)] == pytest.approx([v[0], v[0]], rel=0.01)
+    assert m.orientation.shares(np.array([0.0, 0.0]), 50.0) == pytest.approx({0: 0.5, 1: 0.5})
 
 
 def _rel(t_m, cov_trans) -> RelativePose:
