@@ -11,7 +11,8 @@ interval is undone and the epoch runs from the prediction; so is one the filter'
 (IMU attitude, motion model) contradicts. Nothing looks ahead: the paper's static initialisation
 averages ``static_init_s`` of GNSS fixes, each consistent with its own pseudoranges
 (``filter.snapshot_consistency``: a deep canyon's first fixes can be hundreds of metres off), and
-those epochs are reported unavailable; a start while driving takes the Doppler's velocity.
+those epochs are reported unavailable; a start while driving takes the first consistent fix and
+the Doppler's velocity.
 """
 
 from __future__ import annotations
@@ -181,7 +182,7 @@ class UkfNavigator:
             if self.lidar is not None and self._t_last is not None:
                 rel = self.lidar.relative(k - 1, self._t_last, k, ep0.t_s)
             self._t_last = ep0.t_s
-            if self._buf and ep0.t_s - self._buf[0][0] >= s.static_init_s - 1e-9:
+            if self._buf and (ep0.t_s - self._buf[0][0] >= s.static_init_s - 1e-9 or self._driving(ep0)):
                 out = initial_filter(s, self._buf, ep0, k, self.imu if len(self.imu) else None, rel, frame,
                                      lever, self.omega_ie)
                 if out is not None:
@@ -245,6 +246,19 @@ class UkfNavigator:
         return NavEstimate(k, float(t), "fix" if ep.n else "predicted", False, frame.to_ecef(ant_enu),
                            np.asarray(pose.translation()), np.array([q.x(), q.y(), q.z(), q.w()]), ukf.v,
                            ant_cov, clocks, dec, int(ep.n), time.perf_counter() - t_start)
+
+    def _driving(self, ep: GnssEpoch) -> bool:
+        """The epoch's Doppler says the vehicle drives: a start needs no static window to average
+        (a consistent fix is where the filter starts)."""
+        if not (self._buf and self._buf[-1][0] == ep.t_s):
+            return False
+        from ..gnss.velocity import doppler_velocity
+
+        v_ecef, _, _ = doppler_velocity(ep, ep.spp_ecef_m)
+        if not np.isfinite(v_ecef).all():
+            return False
+        v = self.platform.frame.R_enu_ecef @ v_ecef
+        return bool(self.s.heading_min_speed_m_s <= np.hypot(v[0], v[1]) < 100.0)
 
     def _start_fix_ok(self, ep: GnssEpoch) -> bool:
         """A snapshot fix the filter may start from (``UkfSettings.init_consistency_probability``)."""

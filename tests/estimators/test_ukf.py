@@ -583,9 +583,10 @@ def test_snapshot_consistency_flags_an_nlos_fix_and_needs_redundancy():
 
 def test_start_waits_for_consistent_fixes_and_takes_the_doppler_when_moving():
     """The first six fixes carry a 150 m reflection and sit 300 m too high (the 16-beam canyon's
-    start): the filter starts only once two seconds of fixes agree with their own pseudoranges,
-    by then driving, with the Doppler's velocity (an accelerometer cannot tell a steady speed
-    from standing still); started from the first fixes it is hundreds of metres off."""
+    start): the filter starts at the first fix that agrees with its own pseudoranges, by then
+    driving (no static window to average), with the Doppler's velocity (an accelerometer cannot
+    tell a steady speed from standing still); started from the first fixes it is hundreds of
+    metres off."""
     s = UkfSettings()
     run = _with_doppler(_simulate(5, duration_s=14.0, settings=s))
     n_bad = 6
@@ -595,7 +596,7 @@ def test_start_waits_for_consistent_fixes_and_takes_the_doppler_when_moving():
         ep.spp_ecef_m = FRAME.to_ecef(run.ant_enu[k] + np.array([40.0, 25.0, 300.0]))
     u, est = run_ukf(run, run.imu, s)
     first = int(np.argmax(est.available))
-    assert first == n_bad + 2 and est.available[first:].all()
+    assert first == n_bad and est.available[first:].all()
     assert u.init_info["inconsistent_fixes"] == n_bad and not u.init_info["static"]
     v_true = (run.ant_enu[first + 1] - run.ant_enu[first - 1]) / 2.0
     assert np.linalg.norm(est.vel_enu_m_s[first] - v_true) < 0.5 and np.linalg.norm(v_true) > 3.0
