@@ -129,7 +129,8 @@ class Navigator:
         self.matcher = None
         if settings.city_model_priors and fps and lidar is not None:
             f = settings.fusion
-            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features)
+            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features,
+                                            window_s=g.lag_s)
         r = settings.fusion.prior_robust
         self._prior_kernel = (r.kernel, r.k)
         self.odometry_gate = OdometryGate(settings.fusion.odometry_gate, settings.fusion.odometry.degenerate_below)
@@ -224,17 +225,22 @@ class Navigator:
             return [out]
         j = est.k + 1  # the state this epoch becomes
         # 1. prediction
-        rel = None
+        rel, odo_pose, P_pred = None, None, None
         if started:
             dt = ep.t_s - self._t_last
             if dt <= 0:
                 raise SolverError(f"GNSS epochs must come in time order (t={ep.t_s} after {self._t_last})")
             if self.lidar is not None and self.s.odometry:
                 rel = self.lidar.relative(self._k_last, self._t_last, k, ep.t_s)
-            guess = est.last.pose.compose(rel.T_prev_curr) if rel is not None else est.predict_pose(dt)
+            if rel is not None:
+                odo_pose = est.last.pose.compose(rel.T_prev_curr)
+                guess, P_pred = predict_with_odometry(est.last.pose, rel, est.predict_pose(dt),
+                                                      self.s.graph.accel_psd_m2_s3 * dt ** 3 / 3.0)
+            else:
+                guess = est.predict_pose(dt)
         else:
             guess = initial_guesses([ep], self.builder)[0].pose
-        sigma_h = self._predicted_sigma(rel, ep.t_s)
+        sigma_h = self._predicted_sigma(rel, ep.t_s, P_pred)
         # 2. front end at the prediction
         R_att = guess.rotation().matrix()
         ahrs = self.imu.orientation_at(ep.t_s) if self.s.ahrs_attitude else None
@@ -252,7 +258,7 @@ class Navigator:
         if rel is not None:
             # the odometry joins only if the epoch's GNSS does not side with the motion model against it
             cv = est.predict_pose(dt)
-            v_odo = self._test_odometry(k, rel, used, guess, cv, dt)
+            v_odo = self._test_odometry(k, rel, used, odo_pose, cv, dt)
             if v_odo.accepted:
                 graph.add(lidar_odometry_factor(K.X(est.last.k), K.X(j), rel.T_prev_curr, rel.covariance_6x6))
             else:
@@ -265,9 +271,8 @@ class Navigator:
                 lost = k - self._last_prior > self.s.lost_after and k - self._last_search > self.s.lost_after
                 sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
                 search = float(np.clip(2.5 * sig, self.s.search_m, self.s.max_search_m)) if lost else 0.0
-                pm = self.matcher.match(k, le, d_ep_fr, guess, search)
-                pm = freed_match(pm, self.lidar, le, guess, self.platform.T_body_lidar,
-                                 self.s.fusion.odometry.degenerate_below)
+                pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, guess, self.platform.T_body_lidar,
+                                 self.s.fusion.odometry, search)
                 if lost:
                     self._last_search = k
                 if pm is not None and pm.ok:
@@ -306,7 +311,7 @@ class Navigator:
         gate = self.odometry_gate
         n_meas = int(used.n)
         if not gate.s.enabled or n_meas < gate.s.min_measurements:
-            return gate.test(k, rel.degeneracy, n_meas)
+            return gate.test(k, rel.degeneracy, n_meas, free_frames=rel.free_frames)
         fix = gnss_fix(self.builder, used, odo_pose, self.estimator.last.clocks_s)
         P = np.eye(3) * (self._sigma_h if self._sigma_h is not None else self.s.init_sigma_h_m) ** 2
         R = self.estimator.last.pose.rotation().matrix()
@@ -314,14 +319,17 @@ class Navigator:
         q = self.s.graph.accel_psd_m2_s3 * dt ** 3 / 3.0
         motion = (np.asarray(cv_pose.translation()), P + q * np.eye(3))
         relative = R @ rel.covariance_6x6[3:, 3:] @ R.T + q * np.eye(3)
-        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative)
+        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative, rel.free_frames)
 
-    def _predicted_sigma(self, rel, t_s: float) -> float:
+    def _predicted_sigma(self, rel, t_s: float, P_pred: np.ndarray | None = None) -> float:
         """Horizontal standard deviation (m) of the predicted antenna: the last estimate's,
-        grown over the interval (slowly with odometry); the start-up value before the first."""
+        grown over the interval (by the odometry's and the motion model's combined uncertainty
+        ``P_pred`` where there is odometry); the start-up value before the first."""
         if self._sigma_h is None:
             return self.s.init_sigma_h_m
         dt = t_s - self._t_last
+        if rel is not None and P_pred is not None:
+            return float(np.sqrt(self._sigma_h ** 2 + 0.5 * np.trace(P_pred[:2, :2])))
         q = 0.01 if rel is not None else self.s.graph.accel_psd_m2_s3 * dt * dt / 3.0
         return float(np.sqrt(self._sigma_h ** 2 + q * dt))
 
@@ -379,6 +387,31 @@ class Navigator:
         return Trajectory.from_estimates(hist, self.platform.frame, name)
 
 
+def predict_with_odometry(last: gtsam.Pose3, rel: RelativePose, motion: gtsam.Pose3,
+                          motion_var_m2: float) -> tuple[gtsam.Pose3, np.ndarray]:
+    """The pose at the epoch from the last estimate: the odometry's prediction where its
+    registrations constrain the motion, the motion model's ``motion`` (its position variance
+    ``motion_var_m2`` per axis over the interval) where they leave it free; and the (3, 3) ENU
+    covariance of that position about the last estimate.
+
+    Both predictions start from the same last estimate, so its uncertainty cancels: the two
+    positions are weighted by their own covariances over the interval alone (the odometry's
+    translation block rotated into ENU). The rotation is the odometry's. Along a free direction
+    (``lidar.degeneracy``) the odometry's position is wherever KISS-ICP drifted to (a corridor:
+    10 m behind after a second), and a prediction there would place the NLOS decisions and the
+    scan-to-model match at the wrong point.
+    """
+    odo = last.compose(rel.T_prev_curr)
+    R = last.rotation().matrix()
+    P_o = R @ rel.covariance_6x6[3:, 3:] @ R.T
+    P_m = motion_var_m2 * np.eye(3)
+    p_o, p_m = np.asarray(odo.translation()), np.asarray(motion.translation())
+    K = P_m @ np.linalg.inv(P_m + P_o)
+    p = p_m + K @ (p_o - p_m)
+    P = (np.eye(3) - K) @ P_m
+    return gtsam.Pose3(odo.rotation(), gtsam.Point3(*p)), 0.5 * (P + P.T)
+
+
 def residual_scale(ep: GnssEpoch, antenna_ecef_m: np.ndarray, single_differences: bool) -> float:
     """Robust scale (1.4826 median |z|) of the epoch's clock-free normalised residuals at the
     antenna: pseudoranges (or single differences) minus ranges, each constellation's median
@@ -401,4 +434,4 @@ def residual_scale(ep: GnssEpoch, antenna_ecef_m: np.ndarray, single_differences
     return float(1.4826 * np.median(np.abs(z)))
 
 
-__all__ = ["Navigator", "NavEstimate", "EpochRecord", "residual_scale"]
+__all__ = ["Navigator", "NavEstimate", "EpochRecord", "predict_with_odometry", "residual_scale"]

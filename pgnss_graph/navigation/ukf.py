@@ -7,9 +7,12 @@ graph navigator runs it; IMU orientation; GNSS double differences (or clock-elim
 pseudorange differences without a base). The odometry is tested as the graph tests it
 (``navigation.odometry_gate``): the epoch's GNSS fix against the odometry's prediction (the
 cloned pose composed with the interval) and the IMU / motion-model prediction; a rejected
-interval is undone and the epoch runs from the prediction. Nothing looks ahead: the paper's static
-initialisation averages the first ``static_init_s`` of GNSS, and those epochs are reported
-unavailable.
+interval is undone and the epoch runs from the prediction; so is one the filter's own prediction
+(IMU attitude, motion model) contradicts. Nothing looks ahead: the paper's static initialisation
+averages ``static_init_s`` of GNSS fixes, each consistent with its own pseudoranges
+(``filter.snapshot_consistency``: a deep canyon's first fixes can be hundreds of metres off), and
+those epochs are reported unavailable; a start while driving takes the first consistent fix and
+the Doppler's velocity.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import numpy as np
 
 from ..errors import PgnssError
 from ..estimators.ukf import Ukf, UkfSettings, earth_rate_enu
-from ..estimators.ukf.filter import UpdateInfo, chunks, initial_filter, receiver_clocks
+from ..estimators.ukf.filter import UpdateInfo, chunks, initial_filter, receiver_clocks, snapshot_consistency
 from ..factors.geometry import ecef_T_enu
 from ..gnss.epochs import GnssEpoch
 from ..platform import Platform
@@ -62,7 +65,8 @@ class UkfNavigator:
         self.matcher = matcher
         if matcher is None and front.city_model_priors and fps and lidar is not None:
             f = front.fusion
-            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features)
+            self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features,
+                                            window_s=front.graph.lag_s)
         self.lever = np.asarray(platform.lever_arm_m, float)
         self.T_ecef_enu = ecef_T_enu(platform.frame)
         self.omega_ie = earth_rate_enu(platform.frame) if settings.earth_rate else np.zeros(3)
@@ -78,6 +82,7 @@ class UkfNavigator:
                        "rejected": 0, "excluded": 0, "resets": 0, "odometry_rejected": 0}
         self.nis: dict[str, list[float]] = {"odometry": [], "city_model": [], "imu_orientation": [], "gnss": []}
         self.init_info: dict = {}
+        self._inconsistent = 0  # start-up fixes refused (inconsistent with their own pseudoranges)
         self.odometry_gate = OdometryGate(front.fusion.odometry_gate, front.fusion.odometry.degenerate_below)
         from ..estimators.gnss_graph import GnssGraphBuilder
 
@@ -170,16 +175,19 @@ class UkfNavigator:
         just_started = False
         rel = None
         if self.ukf is None:
-            if np.isfinite(ep0.spp_ecef_m).all():
+            if np.isfinite(ep0.spp_ecef_m).all() and self._start_fix_ok(ep0):
                 self._buf.append((ep0.t_s, frame.to_enu(ep0.spp_ecef_m)))
+            else:
+                self._buf = []  # the start averages consecutive consistent fixes only
             if self.lidar is not None and self._t_last is not None:
                 rel = self.lidar.relative(k - 1, self._t_last, k, ep0.t_s)
             self._t_last = ep0.t_s
-            if self._buf and ep0.t_s - self._buf[0][0] >= s.static_init_s - 1e-9:
+            if self._buf and (ep0.t_s - self._buf[0][0] >= s.static_init_s - 1e-9 or self._driving(ep0)):
                 out = initial_filter(s, self._buf, ep0, k, self.imu if len(self.imu) else None, rel, frame,
                                      lever, self.omega_ie)
                 if out is not None:
                     self.ukf, self.init_info = out
+                    self.init_info["inconsistent_fixes"] = self._inconsistent
                     just_started = True
             if self.ukf is None:
                 self.records.append(EpochRecord(k, None, ep0, None, None, rel, None, None, None))
@@ -193,11 +201,22 @@ class UkfNavigator:
         before = copy.deepcopy(self.ukf) if odo is not None else None
         odo_info = None
         if odo is not None:
-            odo_info = self.ukf.update_odometry(odo.T_prev_curr, odo.covariance_6x6)
+            odo_info = self.ukf.update_odometry(odo.T_prev_curr, odo.covariance_6x6,
+                                                gate_probability=s.gate_probability)
             self._note(odo_info, "odometry")
         dec, ep, pm, le, d_ep_fr, lost = self._front_end(ep0, k)
         verdict = None
-        if before is not None:
+        if before is not None and odo_info is not None and not odo_info.accepted:
+            # the prediction (IMU attitude, motion model) itself contradicts the interval
+            from scipy.stats import chi2
+
+            thr = float(chi2.ppf(s.gate_probability, 6)) if s.gate_probability is not None else float("inf")
+            verdict = self.odometry_gate.reject(
+                k, odo.degeneracy, odo_info.nis, thr, f"inconsistent with the filter's prediction: NIS "
+                f"{odo_info.nis:.1f} > {thr:.1f} (6 dof)", odo.free_frames)
+            self.counts["odometry_rejected"] += 1
+            rel = None
+        elif before is not None:
             verdict = self._test_odometry(k, before, ep, odo)
             if not verdict.accepted:
                 # bridged by the IMU / motion model: the epoch again from the prediction, with
@@ -228,6 +247,28 @@ class UkfNavigator:
                            np.asarray(pose.translation()), np.array([q.x(), q.y(), q.z(), q.w()]), ukf.v,
                            ant_cov, clocks, dec, int(ep.n), time.perf_counter() - t_start)
 
+    def _driving(self, ep: GnssEpoch) -> bool:
+        """The epoch's Doppler says the vehicle drives: a start needs no static window to average
+        (a consistent fix is where the filter starts)."""
+        if not (self._buf and self._buf[-1][0] == ep.t_s):
+            return False
+        from ..gnss.velocity import doppler_velocity
+
+        v_ecef, _, _ = doppler_velocity(ep, ep.spp_ecef_m)
+        if not np.isfinite(v_ecef).all():
+            return False
+        v = self.platform.frame.R_enu_ecef @ v_ecef
+        return bool(self.s.heading_min_speed_m_s <= np.hypot(v[0], v[1]) < 100.0)
+
+    def _start_fix_ok(self, ep: GnssEpoch) -> bool:
+        """A snapshot fix the filter may start from (``UkfSettings.init_consistency_probability``)."""
+        p = self.s.init_consistency_probability
+        if p is None:
+            return True
+        ok, q, dof = snapshot_consistency(ep, p, self.s.init_min_redundancy)
+        self._inconsistent += int(not ok)
+        return ok
+
     def _front_end(self, ep0, k: int):
         """The city-model match and the NLOS decisions at the filter's current pose (predicted,
         then moved by the odometry: all of time t)."""
@@ -242,9 +283,8 @@ class UkfNavigator:
                 Pp = ukf.block_cov("p")
                 sig = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
                 search = float(np.clip(2.5 * sig, self.front.search_m, self.front.max_search_m)) if lost else 0.0
-                pm = self.matcher.match(k, le, d_ep_fr, ukf.pose, search)
-                pm = freed_match(pm, self.lidar, le, ukf.pose, self.platform.T_body_lidar,
-                                 self.front.fusion.odometry.degenerate_below)
+                pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, ukf.pose, self.platform.T_body_lidar,
+                                 self.front.fusion.odometry, search)
                 if lost:
                     self._last_search = k
         pose = ukf.pose
@@ -290,7 +330,7 @@ class UkfNavigator:
         gate = self.odometry_gate
         n_meas = int(ep.n)
         if not gate.s.enabled or n_meas < gate.s.min_measurements or not self.s.use_gnss:
-            return gate.test(k, rel.degeneracy, n_meas)
+            return gate.test(k, rel.degeneracy, n_meas, free_frames=rel.free_frames)
         from ..estimators.ukf.filter import clone_pose_of
 
         prev = clone_pose_of(before.x)
@@ -305,7 +345,7 @@ class UkfNavigator:
         # predicted position less the cloned one: the motion model's own uncertainty over the interval
         Ppc = before.block_cov("p", "clone_p")
         relative = (before.block_cov("p") + P_prev - Ppc - Ppc.T) + R @ rel.covariance_6x6[3:, 3:] @ R.T
-        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative)
+        return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative, rel.free_frames)
 
     def trajectory(self, name: str | None = None):
         from ..trajectory import Trajectory
