@@ -2,7 +2,8 @@
 
 The model is sampled into a point cloud with exact normals: façades of the extruded footprints
 (up to ``max_wall_height_m`` above their base, as a street-level LiDAR sees no higher) and, when
-``ground`` is set, the ground between the buildings at the footprints' median base height.
+``ground`` is set, the ground between the buildings (``ground.GroundModel``: local planes through
+the footprints' bases, so a model with terrain gives sloping streets).
 A scan is projected with the initial guess (GNSS or the previous estimate), registered by
 Open3D's point-to-plane ICP with a Tukey kernel (cars, trees and people are not in the map),
 coarse to fine, and the result is gated (Shetty & Gao, Fig. 5 shows ICP sliding along
@@ -38,6 +39,7 @@ from scipy.spatial import cKDTree
 from ..open3d_loader import open3d
 from ..lidar.features import Features, FeatureSettings, SURFACE, feature_information
 from .footprints import Footprint
+from .ground import GroundModel
 from .mesh import extrude
 
 
@@ -102,13 +104,12 @@ class ModelCloud:
         self.s = s or MatchSettings()
         pts, nrm = _sample_walls(footprints, self.s.spacing_m, self.s.max_wall_height_m)
         if self.s.ground and footprints:
-            gp = _sample_ground(footprints, self.s.ground_spacing_m, pad_m=self.s.radius_m)
+            gp, gn = _sample_ground(footprints, self.s.ground_spacing_m, pad_m=self.s.radius_m)
             pts = np.vstack([pts, gp])
-            nrm = np.vstack([nrm, np.tile([0.0, 0.0, 1.0], (len(gp), 1))])
+            nrm = np.vstack([nrm, gn])
         self.points = pts
         self.normals = nrm
-        self.ground_z_m = (float(np.median([f.base_m for f in footprints]))
-                           if self.s.ground and footprints else None)
+        self.ground = GroundModel(footprints) if self.s.ground and footprints else None
         self._tree = cKDTree(pts[:, :2]) if len(pts) else None
 
     def __len__(self) -> int:
@@ -140,7 +141,8 @@ def _sample_walls(footprints, spacing, max_h) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(pts), np.vstack(nrm)
 
 
-def _sample_ground(footprints, spacing, pad_m) -> np.ndarray:
+def _sample_ground(footprints, spacing, pad_m) -> tuple[np.ndarray, np.ndarray]:
+    """Ground samples between the footprints and their normals (up the local slope)."""
     allxy = np.vstack([f.xy_m for f in footprints])
     lo, hi = allxy.min(axis=0) - pad_m, allxy.max(axis=0) + pad_m
     gx, gy = np.meshgrid(np.arange(lo[0], hi[0], spacing), np.arange(lo[1], hi[1], spacing))
@@ -148,9 +150,16 @@ def _sample_ground(footprints, spacing, pad_m) -> np.ndarray:
     inside = np.zeros(len(xy), bool)
     for f in footprints:
         inside |= shapely.contains_xy(shapely.Polygon(f.xy_m), xy[:, 0], xy[:, 1])
-    z = float(np.median([f.base_m for f in footprints]))
     xy = xy[~inside]
-    return np.column_stack([xy, np.full(len(xy), z)])
+    ground = GroundModel(footprints)
+    z = ground.height_m(xy)
+    if ground.flat:
+        return np.column_stack([xy, z]), np.tile([0.0, 0.0, 1.0], (len(xy), 1))
+    h = 0.5 * spacing
+    gx_ = (ground.height_m(xy + [h, 0.0]) - ground.height_m(xy - [h, 0.0])) / (2 * h)
+    gy_ = (ground.height_m(xy + [0.0, h]) - ground.height_m(xy - [0.0, h])) / (2 * h)
+    nrm = np.column_stack([-gx_, -gy_, np.ones(len(xy))])
+    return np.column_stack([xy, z]), nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
 
 
 def _level_on_ground(T: np.ndarray, pts: np.ndarray, ground_z_m: float) -> np.ndarray:
@@ -185,8 +194,8 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
     idx = model.near(T0[:3, 3], s.radius_m)
     if idx.size < 1000:
         return ModelMatch(False, f"only {idx.size} model points within {s.radius_m:.0f} m of the guess", T0)
-    if model.ground_z_m is not None:
-        T0 = _level_on_ground(T0, pts, model.ground_z_m)
+    if model.ground is not None:
+        T0 = _level_on_ground(T0, pts, float(model.ground.height_m(T0[:2, 3])[0]))
     tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model.points[idx]))
     tgt.normals = o3d.utility.Vector3dVector(model.normals[idx])
     src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(s.scan_voxel_m)

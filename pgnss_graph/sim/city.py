@@ -19,6 +19,7 @@ from ..citymodel.footprints import Footprint, read_geojson, rectangle
 from ..citymodel.mesh import TriangleMesh, Walls, boxes, extrude, ground_plane, height_field
 from ..frames import EnuFrame
 from .scenario import City, CityLayout
+from .terrain import Terrain, flat_terrain
 
 GROUND, BUILDING, FACADE, FURNITURE, PARKED_CAR, FOLIAGE, MOVING_VEHICLE = range(7)
 LABEL_NAMES = {GROUND: "ground", BUILDING: "building", FACADE: "facade detail",
@@ -75,6 +76,8 @@ class TrueWorld:
     solid : buildings + facade detail + furniture + parked cars + ground (blocks signals)
     foliage : tree crowns (attenuate signals, reflect laser beams)
     grid : the street grid (None for GeoJSON cities)
+    terrain : the ground's height field (buildings stand on it, each at the lowest ground under
+        its lot; the uphill side is buried as on a real slope)
     """
 
     buildings: list[Footprint]
@@ -84,6 +87,7 @@ class TrueWorld:
     foliage: TriangleMesh
     grid: StreetGrid | None
     lots: list[Footprint] = field(default_factory=list)
+    terrain: Terrain = field(default_factory=flat_terrain)
 
     @property
     def lidar_mesh(self) -> TriangleMesh:
@@ -159,12 +163,13 @@ def _podium_and_tower(xy: np.ndarray, height: float, cfg: City, rng: np.random.G
             Footprint(tower, pod, height, ident + "-tower", "tower")]
 
 
-def _facade_details(walls: Walls, cfg: City, rng: np.random.Generator) -> TriangleMesh:
-    """Signboards, air conditioners, balconies: small boxes on the walls, mostly low down."""
+def _facade_details(walls: Walls, ground: np.ndarray, cfg: City, rng: np.random.Generator) -> TriangleMesh:
+    """Signboards, air conditioners, balconies: small boxes on the walls, mostly low down
+    (``ground``: (n_walls,) the height the wall's building stands on)."""
     cen, size, yaw = [], [], []
     for w in range(len(walls)):
         length = walls.length_m[w]
-        z_top = min(walls.z1[w], 40.0)
+        z_top = min(walls.z1[w], ground[w] + 40.0)
         z_bot = walls.z0[w] + 2.5
         if z_top <= z_bot or length < 3.0:
             continue
@@ -228,7 +233,7 @@ def _pilasters(walls: Walls, cfg: City, rng: np.random.Generator) -> TriangleMes
     return boxes(np.vstack(cen), np.vstack(size), np.concatenate(yaw), FACADE)
 
 
-def _floor_bands(walls: Walls, cfg: City, rng: np.random.Generator) -> TriangleMesh:
+def _floor_bands(walls: Walls, ground: np.ndarray, cfg: City, rng: np.random.Generator) -> TriangleMesh:
     """Horizontal facade structure: floor slabs/balcony bands every storey and street canopies.
 
     With pilasters they make the facade a grid, as real ones are; a facade with no horizontal
@@ -242,7 +247,7 @@ def _floor_bands(walls: Walls, cfg: City, rng: np.random.Generator) -> TriangleM
             continue
         d, nrm = walls.direction[w], walls.normal[w]
         mid = walls.p0[w] + 0.5 * length * d[:2]
-        z_lo, z_hi = walls.z0[w] + 3.0, min(walls.z1[w] - 0.5, cfg.band_max_height_m)
+        z_lo, z_hi = walls.z0[w] + 3.0, min(walls.z1[w] - 0.5, ground[w] + cfg.band_max_height_m)
         storey = rng.uniform(3.0, 3.6)
         zs = np.arange(z_lo, z_hi, storey)
         if zs.size:
@@ -252,9 +257,9 @@ def _floor_bands(walls: Walls, cfg: City, rng: np.random.Generator) -> TriangleM
             size.append(np.column_stack([np.full(zs.size, length), np.full(zs.size, depth),
                                          np.full(zs.size, rng.uniform(0.25, 0.5))]))
             yaw.append(np.full(zs.size, np.arctan2(d[1], d[0])))
-        if walls.z0[w] == 0.0 and rng.random() < 0.4:  # canopy over the pavement
+        if walls.z0[w] == ground[w] and rng.random() < 0.4:  # canopy over the pavement
             depth = rng.uniform(1.5, 2.5)
-            cen.append(np.array([[*mid, rng.uniform(3.5, 4.5)]]) + depth / 2 * nrm)
+            cen.append(np.array([[*mid, ground[w] + rng.uniform(3.5, 4.5)]]) + depth / 2 * nrm)
             size.append(np.array([[length * rng.uniform(0.5, 1.0), depth, 0.3]]))
             yaw.append(np.array([np.arctan2(d[1], d[0])]))
     if not cen:
@@ -262,9 +267,9 @@ def _floor_bands(walls: Walls, cfg: City, rng: np.random.Generator) -> TriangleM
     return boxes(np.vstack(cen), np.vstack(size), np.concatenate(yaw), FACADE)
 
 
-def _kerbside(grid: StreetGrid, cfg: City, rng: np.random.Generator,
+def _kerbside(grid: StreetGrid, cfg: City, rng: np.random.Generator, terrain: Terrain,
               building_clearance: float | None = None) -> tuple[TriangleMesh, TriangleMesh]:
-    """Trees, lamp posts, bus shelters and parked cars along the kerbs."""
+    """Trees, lamp posts, bus shelters and parked cars along the kerbs (standing on the terrain)."""
     solid_c, solid_s, solid_y, solid_l = [], [], [], []
     crowns_c, crowns_s = [], []
     for st in grid.streets():
@@ -303,6 +308,12 @@ def _kerbside(grid: StreetGrid, cfg: City, rng: np.random.Generator,
                     solid_y.append(0.0)
                     solid_l.append(PARKED_CAR)
     meshes = []
+    if not terrain.flat:
+        for c in (solid_c, crowns_c):
+            if c:
+                arr = np.array(c)
+                arr[:, 2] += terrain.height_m(arr[:, :2])
+                c[:] = arr.tolist()
     if solid_c:
         lab = np.array(solid_l)
         for label in (FURNITURE, PARKED_CAR):
@@ -328,12 +339,25 @@ def _street_point(st: Street, s: float, lateral: float) -> tuple[float, float]:
 
 
 def _ground(x0: float, x1: float, y0: float, y1: float, pad: float, cfg: City,
-            rng: np.random.Generator) -> TriangleMesh:
-    """Ground: a rough height field over the city (roads are not perfect planes: without texture,
-    the LiDAR's ground rings move with the sensor and bias scan matching towards standing
-    still), and a flat plane beyond it."""
+            rng: np.random.Generator, terrain: Terrain) -> TriangleMesh:
+    """Ground: the terrain with a rough height field over the city (roads are not perfect
+    planes: without texture, the LiDAR's ground rings move with the sensor and bias scan
+    matching towards standing still), and a coarser surface (flat: a plane) beyond it."""
+    if terrain.flat:
+        outer = ground_plane(x0 - pad, x1 + pad, y0 - pad, y1 + pad, 0.0 if cfg.ground_roughness_m <= 0
+                             else -0.05, GROUND)
+    else:
+        # 10 m cells: the terrain's curvature (wavelengths >= hundreds of metres) departs from
+        # its linear interpolation by about a centimetre, well under the 5 cm drop.
+        sp_o = 10.0
+        nxo = int(np.ceil((x1 - x0 + 2 * pad) / sp_o)) + 1
+        nyo = int(np.ceil((y1 - y0 + 2 * pad) / sp_o)) + 1
+        gx, gy = np.meshgrid(x0 - pad + sp_o * np.arange(nxo), y0 - pad + sp_o * np.arange(nyo))
+        ho = terrain.height_m(np.stack([gx, gy], axis=-1)) - (0.05 if cfg.ground_roughness_m > 0 else 0.0)
+        outer = height_field(x0 - pad, x0 - pad + sp_o * (nxo - 1), y0 - pad, y0 - pad + sp_o * (nyo - 1),
+                             sp_o, ho, GROUND)
     if cfg.ground_roughness_m <= 0:
-        return ground_plane(x0 - pad, x1 + pad, y0 - pad, y1 + pad, 0.0, GROUND)
+        return outer
     sp = cfg.ground_grid_m
     m = 40.0
     nx = int(np.ceil((x1 - x0 + 2 * m) / sp)) + 1
@@ -346,14 +370,21 @@ def _ground(x0: float, x1: float, y0: float, y1: float, pad: float, cfg: City,
     h *= cfg.ground_roughness_m / max(h.std(), 1e-12)
     h[[0, -1], :] = 0.0
     h[:, [0, -1]] = 0.0
+    if not terrain.flat:
+        gx, gy = np.meshgrid(x0 - m + sp * np.arange(nx), y0 - m + sp * np.arange(ny))
+        h = h + terrain.height_m(np.stack([gx, gy], axis=-1))
     inner = height_field(x0 - m, x0 - m + sp * (nx - 1), y0 - m, y0 - m + sp * (ny - 1), sp, h, GROUND)
-    # The outer plane has a hole-free overlap under the height field (rays hit the nearer one).
-    outer = ground_plane(x0 - pad, x1 + pad, y0 - pad, y1 + pad, -0.05, GROUND)
+    # The outer surface has a hole-free overlap under the height field (rays hit the nearer one).
     return TriangleMesh.merge([inner, outer])
 
 
-def build_world(cfg: City, rng: np.random.Generator, frame: EnuFrame | None = None) -> TrueWorld:
-    """Generate the true world of a scenario (deterministic for a given generator state)."""
+def build_world(cfg: City, rng: np.random.Generator, frame: EnuFrame | None = None,
+                terrain: Terrain | None = None) -> TrueWorld:
+    """Generate the true world of a scenario (deterministic for a given generator state).
+
+    ``terrain``: the ground's height field (None: flat); every building stands at the lowest
+    ground under its lot, street furniture and trees at the ground under them."""
+    terrain = terrain if terrain is not None else flat_terrain()
     if cfg.layout == CityLayout.GEOJSON:
         if frame is None:
             raise ValueError("a GeoJSON city needs the scenario's ENU frame")
@@ -380,14 +411,21 @@ def build_world(cfg: City, rng: np.random.Generator, frame: EnuFrame | None = No
                 owner.append(k)
                 lots.append(buildings[-1])
         building_of = np.array(owner, dtype=int)
+    lot_ground = np.zeros(len(lots))
+    if not terrain.flat:
+        lot_ground = np.array([float(terrain.height_m(fp.xy_m).min()) for fp in lots])
+        buildings = [Footprint(b.xy_m, b.base_m + lot_ground[k], b.top_m + lot_ground[k], b.ident, b.kind)
+                     for b, k in zip(buildings, building_of)]
+        lots = [Footprint(f.xy_m, f.base_m + g, f.top_m + g, f.ident, f.kind) for f, g in zip(lots, lot_ground)]
     bmesh, walls = extrude(buildings, BUILDING)
+    wall_ground = lot_ground[building_of[walls.owner]] if len(walls) else np.zeros(0)
     if cfg.layout != CityLayout.OPEN:
-        facade = TriangleMesh.merge([_facade_details(walls, cfg, rng), _pilasters(walls, cfg, rng),
-                                     _floor_bands(walls, cfg, rng)])
+        facade = TriangleMesh.merge([_facade_details(walls, wall_ground, cfg, rng), _pilasters(walls, cfg, rng),
+                                     _floor_bands(walls, wall_ground, cfg, rng)])
     else:
         facade = TriangleMesh.empty()
     if grid is not None:
-        furniture, crowns = _kerbside(grid, cfg, rng)
+        furniture, crowns = _kerbside(grid, cfg, rng, terrain)
         x0, x1, y0, y1 = grid.bounds
     else:
         furniture, crowns = TriangleMesh.empty(), TriangleMesh.empty()
@@ -395,6 +433,6 @@ def build_world(cfg: City, rng: np.random.Generator, frame: EnuFrame | None = No
         x0, y0 = allxy.min(axis=0)
         x1, y1 = allxy.max(axis=0)
     pad = 400.0
-    ground = _ground(x0, x1, y0, y1, pad, cfg, rng)
+    ground = _ground(x0, x1, y0, y1, pad, cfg, rng, terrain)
     solid = TriangleMesh.merge([ground, bmesh, facade, furniture])
-    return TrueWorld(buildings, building_of, walls, solid, crowns, grid, lots)
+    return TrueWorld(buildings, building_of, walls, solid, crowns, grid, lots, terrain)

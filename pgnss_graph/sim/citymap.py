@@ -11,14 +11,19 @@ import numpy as np
 
 from ..citymodel.footprints import Footprint
 from .scenario import MapErrors
+from .terrain import Terrain
 
 
 def _centroid(xy: np.ndarray) -> np.ndarray:
     return xy.mean(axis=0)
 
 
-def perturb_map(lots: list[Footprint], cfg: MapErrors, rng: np.random.Generator) -> list[Footprint]:
-    """Map footprints from the true lots (podium outlines with the full building height)."""
+def perturb_map(lots: list[Footprint], cfg: MapErrors, rng: np.random.Generator,
+                terrain: Terrain | None = None) -> list[Footprint]:
+    """Map footprints from the true lots (podium outlines with the full building height).
+
+    On a non-flat ``terrain`` a map with ``cfg.terrain`` puts each base at the ground under the
+    footprint's centroid plus an error (a city model's terrain intersection), else at 0."""
     out: list[Footprint] = []
     used = np.zeros(len(lots), bool)
     centres = np.array([_centroid(f.xy_m) for f in lots]) if lots else np.zeros((0, 2))
@@ -50,7 +55,10 @@ def perturb_map(lots: list[Footprint], cfg: MapErrors, rng: np.random.Generator)
         h = height * (1.0 + cfg.height_scale_sigma * rng.standard_normal()) \
             + cfg.height_sigma_m * rng.standard_normal()
         h = max(3.0, round(h, 1))
-        out.append(Footprint(xy, 0.0, h, fp.ident, "building"))
+        base = 0.0
+        if terrain is not None and not terrain.flat and cfg.terrain:
+            base = round(float(terrain.height_m(_centroid(xy))) + cfg.base_sigma_m * rng.standard_normal(), 2)
+        out.append(Footprint(xy, base, base + h, fp.ident, "building"))
     return out
 
 

@@ -89,6 +89,9 @@ class City(_Model):
     band_probability: float = Field(0.7, ge=0, le=1)
     band_max_height_m: float = Field(30.0, gt=0)
     ground_roughness_m: float = Field(0.03, ge=0, description="std of road-surface bumps")
+    terrain_max_grade: float = Field(0.08, ge=0, le=0.3, description="steepest slope of the terrain "
+                                     "(rise over run; 0: flat, as in wave 1)")
+    terrain_wavelength_m: tuple[float, float] = (500.0, 1500.0)
     ground_grid_m: float = Field(1.0, gt=0)
     trees_per_100m: float = Field(2.0, ge=0)
     street_furniture_per_100m: float = Field(3.0, ge=0)
@@ -114,6 +117,10 @@ class MapErrors(_Model):
     height_scale_sigma: float = Field(0.05, ge=0)
     merge_probability: float = Field(0.25, ge=0, le=1)
     drop_probability: float = Field(0.03, ge=0, le=1)
+    terrain: bool = Field(True, description="the map carries the terrain: each footprint's base at "
+                          "the ground under its centroid (plus base_sigma_m); false: every base at "
+                          "0 (an OSM-like map with heights above ground only)")
+    base_sigma_m: float = Field(0.5, ge=0)
 
 
 class Vehicle(_Model):
@@ -167,6 +174,20 @@ class ClockModel(_Model):
     drift_random_walk_s_s_per_sqrt_s: float = 1.0e-10
 
 
+class SignalModel(str, Enum):
+    """How the simulator decides what a receiver tracks.
+
+    ``received_power`` (default): every path (line of sight with roof-edge diffraction, single and
+    double facade reflections with Fresnel power, diffuse scattering) with its power; a DLL model
+    locks on the strongest and sums what lies within a chip (``sim/propagation.py``,
+    ``sim/tracking.py``). ``shortest_path``: the wave-1 rule, kept for comparison: a blocked
+    signal arrives by its shortest valid single reflection, C/N0 minus a drawn loss.
+    """
+
+    RECEIVED_POWER = "received_power"
+    SHORTEST_PATH = "shortest_path"
+
+
 class Gnss(_Model):
     """Signals: constellations, propagation, receiver."""
 
@@ -194,6 +215,21 @@ class Gnss(_Model):
     tropo_scale_error_sigma: float = Field(0.03, ge=0)
     sisre_sigma_m: float = Field(0.6, ge=0)
     max_reflection_distance_m: float = Field(150.0, gt=0)
+    signal_model: SignalModel = SignalModel.RECEIVED_POWER
+    max_double_reflection_distance_m: float = Field(80.0, ge=0, description="walls considered for "
+                                                    "two bounces (0: none)")
+    facade_materials: tuple[float, float, float] = Field(
+        (0.4, 0.45, 0.15), description="shares of buildings clad in glass, concrete, metal")
+    antenna_xpd_db: tuple[float, float] = Field((20.0, 3.0), description="antenna cross-polar "
+                                                "discrimination at the zenith and the horizon")
+    correlator_spacing_chips: float = Field(0.2, gt=0, le=1.0)
+    switch_margin_db: float = Field(3.0, ge=0, description="a loop leaves its path for a stronger "
+                                    "one only when that is this much stronger")
+    acquisition_margin_db: float = Field(3.0, ge=0)
+    reacquisition_s: float = Field(1.0, ge=0, description="time above the acquisition level before "
+                                   "a lost signal is tracked again")
+    scatter_loss_db: tuple[float, float] = Field((14.0, 20.0), description="received_power model: loss "
+                                                 "of a diffuse path below a clear LOS (drawn per satellite)")
     rover_clock: ClockModel = ClockModel()
     base_clock: ClockModel = ClockModel(bias_s=-3.0e-4, drift_s_s=-2.0e-8)
     base_offset_enu_m: tuple[float, float, float] = (2500.0, 1800.0, 80.0)
@@ -235,11 +271,32 @@ class Imu(_Model):
     enabled: bool = True
 
 
+class Physics(str, Enum):
+    """Option sets of the simulator's physics.
+
+    ``current``: received power (``gnss.signal_model: received_power``), a hilly terrain
+    (``city.terrain_max_grade`` 0.08) and a realistic AHRS. ``wave1``: today's numbers of the
+    wave-1 simulator, kept for comparison: flat ground, shortest-path reflections, the near-true
+    AHRS. A preset fills in only the keys the file leaves out.
+    """
+
+    CURRENT = "current"
+    WAVE1 = "wave1"
+
+
+# What ``physics: wave1`` sets (section -> key -> value), unless the file sets the key itself.
+WAVE1_PHYSICS: dict[str, dict[str, object]] = {
+    "gnss": {"signal_model": "shortest_path"},
+    "city": {"terrain_max_grade": 0.0},
+}
+
+
 class Scenario(_Model):
     """A complete simulated data set."""
 
     name: str = "urban_canyon"
     seed: int = 7
+    physics: Physics = Physics.CURRENT
     origin: Origin = Origin()
     city: City = City()
     map_errors: MapErrors = MapErrors()
@@ -249,6 +306,21 @@ class Scenario(_Model):
     gnss: Gnss = Gnss()
     lidar: Lidar = Lidar()
     imu: Imu = Imu()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _physics_preset(cls, data):
+        if isinstance(data, dict) and str(data.get("physics", "current")) in ("wave1", "Physics.WAVE1"):
+            data = dict(data)
+            for section, keys in WAVE1_PHYSICS.items():
+                sec = data.get(section)
+                if isinstance(sec, BaseModel):  # built in Python: only the fields left unset
+                    sec = sec.model_dump(include=sec.model_fields_set)
+                sec = dict(sec) if isinstance(sec, dict) else {}
+                for k, v in keys.items():
+                    sec.setdefault(k, v)
+                data[section] = sec
+        return data
 
     @model_validator(mode="after")
     def _loop_inside_grid(self) -> "Scenario":

@@ -28,14 +28,15 @@ from ..gnss.rinex import read_nav
 from ..gnss.rinex.writer import ObsHeaderInfo, write_nav, write_obs
 from ..gnss.time import gps_seconds, normalise
 from ..datasets.ros_messages import LEAP_SECONDS, BagWriter, gps_to_unix_ns
-from .city import build_world
+from .city import TrueWorld, build_world
 from .citymap import perturb_map
 from .constellation import broadcast_records
-from .gnss_signals import (SIGNAL_OF_SYSTEM, Environment, ReceiverTruth, SatelliteErrors,
+from .gnss_signals import (SIGNAL_OF_SYSTEM, Environment, facade_materials, ReceiverTruth, SatelliteErrors,
                            simulate_receiver)
 from .imu import euler_to_quat_xyzw, simulate_imu
 from .lidar import LidarModel
 from .scenario import Scenario, scenario_to_yaml
+from .terrain import Terrain
 from .traffic import make_traffic
 from .trajectory import Trajectory
 
@@ -149,15 +150,38 @@ def simulate(sc: Scenario, out_dir: str | Path,
     return summary
 
 
+def _generators(sc: Scenario) -> list[np.random.Generator]:
+    # Children are fixed by index: spawning more keeps the first ones (and the worlds they drew).
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(12)]
+
+
+def scenario_frame(sc: Scenario) -> EnuFrame:
+    """The scenario's local ENU frame (origin at ``sc.origin``)."""
+    return EnuFrame.at_geodetic(np.deg2rad(sc.origin.lat_deg), np.deg2rad(sc.origin.lon_deg),
+                                sc.origin.height_m)
+
+
+def true_world(sc: Scenario) -> TrueWorld:
+    """The true world exactly as :func:`simulate` builds it for ``sc`` (for evaluation and
+    analysis: the estimators never see it)."""
+    g = _generators(sc)
+    return _build_world(sc, g[0], g[11])
+
+
+def _build_world(sc: Scenario, r_city: np.random.Generator, r_terrain: np.random.Generator) -> TrueWorld:
+    terrain = (Terrain(sc.city.terrain_max_grade, sc.city.terrain_wavelength_m, r_terrain)
+               if sc.city.terrain_max_grade > 0 else None)
+    return build_world(sc.city, r_city, scenario_frame(sc), terrain)
+
+
 def _simulate_into(sc: Scenario, d: Path, progress: Callable[[str, float], None]) -> SimulationSummary:
-    seeds = np.random.SeedSequence(sc.seed).spawn(10)
-    r_city, r_map, r_traj, r_traffic, r_const, r_err, r_rover, r_base, r_lidar, r_imu = (
-        np.random.default_rng(s) for s in seeds)
-    frame = EnuFrame.at_geodetic(np.deg2rad(sc.origin.lat_deg), np.deg2rad(sc.origin.lon_deg),
-                                 sc.origin.height_m)
+    r_city, r_map, r_traj, r_traffic, r_const, r_err, r_rover, r_base, r_lidar, r_imu, r_material, r_terrain = (
+        _generators(sc))
+    frame = scenario_frame(sc)
     progress("world", 0.0)
-    world = build_world(sc.city, r_city, frame)
-    city_map = perturb_map(world.lots, sc.map_errors, r_map)
+    world = _build_world(sc, r_city, r_terrain)
+    terrain = world.terrain if not world.terrain.flat else None
+    city_map = perturb_map(world.lots, sc.map_errors, r_map, terrain)
 
     # Rover loop and the lanes it uses.
     v = sc.vehicle
@@ -174,9 +198,10 @@ def _simulate_into(sc: Scenario, d: Path, progress: Callable[[str, float], None]
         corners = np.array([[x0 + o, y0 + o], [x1 - o, y0 + o], [x1 - o, y1 - o], [x0 + o, y1 - o]])
         rover_lanes = {(0, y0 + o), (1, x1 - o), (0, y1 - o), (1, x0 + o)}
     _check_loop_inside(world, corners)
-    traj = Trajectory(corners, v, r_traj)
+    traj = Trajectory(corners, v, r_traj, terrain)
     duration = traj.duration_s
     vehicles = make_traffic(sc.traffic, world.grid, rover_lanes, r_traffic)
+    vehicles.terrain = terrain
 
     # Satellites: broadcast records written to nav.rnx and read back as the truth orbits.
     g_cfg = sc.gnss
@@ -191,7 +216,8 @@ def _simulate_into(sc: Scenario, d: Path, progress: Callable[[str, float], None]
 
     solid = RayScene(world.solid)
     foliage = RayScene(world.foliage)
-    env = Environment(frame, solid, foliage, world.walls, vehicles)
+    env = Environment(frame, solid, foliage, world.walls, vehicles,
+                      facade_materials(world, g_cfg.facade_materials, r_material))
     ext = sc.extrinsics
     lever = np.array(ext.antenna_lever_arm_m)
 
@@ -333,11 +359,14 @@ def _write_truth_csv(path: Path, r: ReceiverTruth, start) -> None:
 def _write_satellites_csv(path: Path, r: ReceiverTruth, start) -> None:
     week, tow = _epoch_time(start, r.tag_s)
     with open(path, "w") as f:
-        f.write("gps_week,tow_s,sat,state,excess_m,cn0_dbhz\n")
+        # state: the path tracked; los: the geometric line of sight; path_cn0_dbhz: the tracked
+        # path alone (cn0_dbhz is what the receiver reports: all paths within a chip).
+        f.write("gps_week,tow_s,sat,state,excess_m,cn0_dbhz,los,multipath_m,path_cn0_dbhz,n_paths\n")
         for i in range(r.rec_sat.size):
             e = r.rec_epoch[i]
             f.write(f"{week[e]},{tow[e]:.3f},{r.rec_sat[i]},{r.state[i]},{r.excess_m[i]:.3f},"
-                    f"{r.cn0_dbhz[i]:.2f}\n")
+                    f"{r.cn0_dbhz[i]:.2f},{'blocked' if r.los_blocked[i] else 'clear'},"
+                    f"{r.multipath_m[i]:.3f},{r.path_cn0_dbhz[i]:.2f},{r.n_paths[i]}\n")
 
 
 def _write_frames(path: Path, sc: Scenario, frame: EnuFrame, base_ecef: np.ndarray,

@@ -14,6 +14,7 @@ import numpy as np
 
 from .city import StreetGrid
 from .scenario import Traffic
+from .terrain import Terrain
 
 
 @dataclass
@@ -29,6 +30,7 @@ class MovingVehicles:
     hi_m: np.ndarray
     size_m: np.ndarray  # (n, 3) length, width, height
     is_bus: np.ndarray
+    terrain: Terrain | None = None  # the vehicles stand on it (None: flat)
 
     def __len__(self) -> int:
         return int(self.axis.size)
@@ -44,8 +46,10 @@ class MovingVehicles:
         hx = np.where(self.axis == 0, half_len, half_w)
         hy = np.where(self.axis == 0, half_w, half_len)
         hx, hy = np.broadcast_to(hx, cx.shape), np.broadcast_to(hy, cy.shape)
-        lo = np.stack([cx - hx, cy - hy, np.zeros(cx.shape)], axis=-1)
-        hi = np.stack([cx + hx, cy + hy, np.broadcast_to(h, cx.shape)], axis=-1)
+        z0 = (self.terrain.height_m(np.stack([cx, cy], axis=-1)) if self.terrain is not None
+              and not self.terrain.flat else np.zeros(cx.shape))
+        lo = np.stack([cx - hx, cy - hy, z0], axis=-1)
+        hi = np.stack([cx + hx, cy + hy, z0 + np.broadcast_to(h, cx.shape)], axis=-1)
         return lo, hi
 
 

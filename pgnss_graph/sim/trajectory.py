@@ -4,8 +4,10 @@ The path is a sequence of straight lines and circular arcs (arc length ``s``). T
 respects a top speed, a corner speed, acceleration and deceleration limits, a static start and
 optional stops before corners. Within each 0.1 m step the acceleration is constant, so position,
 velocity and acceleration evaluated at any time are mutually consistent (the IMU integrates back
-to the trajectory). The body origin moves on flat ground; the body pitches and rolls on its
-suspension (``_build_body_motion``).
+to the trajectory). The body origin follows the terrain (``terrain.Terrain``: its height,
+gradient and Hessian give the vertical velocity and acceleration analytically; ``s`` is the
+horizontal arc length), pitched and rolled by the grade under it, and the body pitches and rolls
+on its suspension on top (``_build_body_motion``).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .scenario import Vehicle
+from .terrain import Terrain, flat_terrain
 
 _DS_M = 0.1
 
@@ -81,8 +84,10 @@ def euler_zyx_to_R(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.n
 class Trajectory:
     """Closed-loop ground truth: ``sample(t)`` evaluates the motion at any times."""
 
-    def __init__(self, corners_enu_m: np.ndarray, cfg: Vehicle, rng: np.random.Generator) -> None:
+    def __init__(self, corners_enu_m: np.ndarray, cfg: Vehicle, rng: np.random.Generator,
+                 terrain: Terrain | None = None) -> None:
         self.cfg = cfg
+        self.terrain = terrain if terrain is not None else flat_terrain()
         self.segments = _rounded_loop(np.asarray(corners_enu_m, float), cfg.corner_radius_m)
         self.loop_length_m = self.segments[-1].s0 + self.segments[-1].length
         self._build_profile(rng)
@@ -183,6 +188,15 @@ class Trajectory:
         self._bt = t
         self._pitch = -np.deg2rad(cfg.pitch_per_accel_deg_per_m_s2) * pa + osc_p
         self._roll = np.deg2rad(cfg.roll_per_lat_accel_deg_per_m_s2) * la + osc_r
+        if not self.terrain.flat:
+            # The grade under the body: nose up climbing (R = Rz Ry Rx: a positive pitch puts the
+            # nose down), the left side up where the ground rises to the left.
+            p2, head, _ = self._geometry(s)
+            g = self.terrain.gradient(p2)
+            along = g[:, 0] * np.cos(head) + g[:, 1] * np.sin(head)
+            across = -g[:, 0] * np.sin(head) + g[:, 1] * np.cos(head)
+            self._pitch = self._pitch - np.arctan(along)
+            self._roll = self._roll + np.arctan(across)
         self._pitch_rate = np.gradient(self._pitch, dt)
         self._roll_rate = np.gradient(self._roll, dt)
 
@@ -213,6 +227,13 @@ class Trajectory:
         left = np.column_stack([-np.sin(head), np.cos(head), np.zeros(t.size)])
         vel = v[:, None] * tang
         acc = a[:, None] * tang + (v**2 * curv)[:, None] * left
+        if not self.terrain.flat:
+            # z = h(x, y): dz/dt = grad h . v_xy, d2z/dt2 = v_xy' H v_xy + grad h . a_xy.
+            g = self.terrain.gradient(p2)
+            hess = self.terrain.hessian(p2)
+            pos[:, 2] += self.terrain.height_m(p2)
+            vel[:, 2] = np.einsum("ni,ni->n", g, vel[:, :2])
+            acc[:, 2] = np.einsum("ni,nij,nj->n", vel[:, :2], hess, vel[:, :2]) + np.einsum("ni,ni->n", g, acc[:, :2])
         roll = np.interp(t, self._bt, self._roll)
         pitch = np.interp(t, self._bt, self._pitch)
         rd = np.interp(t, self._bt, self._roll_rate)

@@ -48,9 +48,13 @@ def test_satellite_truth_matches_the_observations(tiny_dataset):
     rows = list(csv.DictReader(open(out / "satellites.csv")))
     assert len(rows) == rover.n_records
     states = {r["state"] for r in rows}
-    assert states <= {"los", "nlos_reflected", "nlos_diffuse"} and "los" in states
-    assert all(float(r["excess_m"]) == 0.0 for r in rows if r["state"] == "los")
-    assert all(float(r["excess_m"]) > 0.0 for r in rows if r["state"] != "los")
+    assert states <= {"los", "diffracted", "nlos_reflected", "nlos_reflected2", "nlos_diffuse"} and "los" in states
+    assert all(float(r["excess_m"]) == 0.0 and r["los"] == "clear" for r in rows if r["state"] == "los")
+    # A diffracted path is bent over an edge by centimetres at most; a reflected one by metres.
+    assert all(0.0 <= float(r["excess_m"]) < 1.0 and r["los"] == "blocked" for r in rows
+               if r["state"] == "diffracted")
+    assert all(float(r["excess_m"]) > 0.0 for r in rows if r["state"].startswith("nlos"))
+    assert all(float(r["path_cn0_dbhz"]) > 0 and int(r["n_paths"]) >= 1 for r in rows)
     s_cn0 = np.array([float(r["cn0_dbhz"]) for r in rows])
     cn0 = np.concatenate([np.where(rover.rec_system == "G", rover.values["S1C"], rover.values["S2I"])])
     assert np.allclose(np.sort(s_cn0), np.sort(cn0), atol=0.01)

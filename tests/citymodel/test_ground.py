@@ -1,0 +1,47 @@
+"""The city model's ground surface against explicit constructions: footprints standing on a
+tilted plane give that plane everywhere (streets included), a model without terrain is flat,
+and the scan matcher's ground samples lie on the surface with its normals."""
+
+import numpy as np
+
+from pgnss_graph.citymodel.footprints import Footprint, rectangle
+from pgnss_graph.citymodel.ground import GroundModel
+from pgnss_graph.citymodel.scan_matching import _sample_ground
+
+
+def _plane(xy):
+    return 3.0 + 0.06 * xy[..., 0] - 0.025 * xy[..., 1]
+
+
+def _blocks(base_of):
+    fps = []
+    for i in range(6):
+        for j in range(5):
+            cx, cy = 60.0 * i, 50.0 * j
+            c = np.array([cx, cy])
+            fps.append(Footprint(rectangle(cx, cy, 30.0, 25.0), float(base_of(c)), float(base_of(c)) + 40.0,
+                                 f"b{i}{j}"))
+    return fps
+
+
+def test_footprints_on_a_tilted_plane_give_the_plane():
+    g = GroundModel(_blocks(_plane))
+    q = np.random.default_rng(0).uniform([-20, -20], [320, 220], (500, 2))
+    assert not g.flat
+    assert np.max(np.abs(g.height_m(q) - _plane(q))) < 1e-3
+
+
+def test_a_model_without_terrain_is_flat():
+    g = GroundModel(_blocks(lambda c: 0.0))
+    assert g.flat
+    assert np.all(g.height_m(np.array([[5.0, 7.0], [400.0, -300.0]])) == 0.0)
+    assert GroundModel([]).height_m(np.zeros((3, 2))).tolist() == [0.0, 0.0, 0.0]
+
+
+def test_scan_matching_ground_follows_the_slope():
+    fps = _blocks(_plane)
+    pts, nrm = _sample_ground(fps, 2.0, pad_m=10.0)
+    assert len(pts) > 1000
+    assert np.max(np.abs(pts[:, 2] - _plane(pts[:, :2]))) < 1e-3
+    up = np.array([-0.06, 0.025, 1.0]) / np.linalg.norm([-0.06, 0.025, 1.0])
+    assert np.allclose(nrm, up, atol=1e-4)
