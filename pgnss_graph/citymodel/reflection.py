@@ -4,8 +4,11 @@ For an antenna A at perpendicular distance alpha in front of a wall (outward nor
 satellite in direction s (unit, plane wave) also in front of it (s . n > 0), the image antenna is
 A' = A - 2 alpha n; the reflection point P = A' + (alpha / s.n) s must lie inside the wall
 rectangle; the excess path is 2 alpha (s . n) = 2 alpha cos(el) cos(daz), daz the angle between
-the satellite azimuth and the wall normal. Used by the simulator (true walls) and by the
-perception front end (walls detected in LiDAR scans): one implementation of the geometry.
+the satellite azimuth and the wall normal. Used by the corrections (walls detected in LiDAR
+scans, the city model). The simulator does not use it: it has its own propagation model
+(``sim/propagation.py``: diffraction, single and double bounces by received power), so a
+correction that assumes the shortest single reflection is judged against signals that need not
+obey it.
 """
 
 from __future__ import annotations

@@ -1,23 +1,25 @@
 """GNSS signal simulation: what a receiver in the true world tracks, and with which errors.
 
-Per epoch and satellite (plane-wave geometry from the antenna):
+Per epoch and satellite (plane-wave geometry from the antenna), by ``gnss.signal_model``:
 
-1. Line of sight: the antenna-to-satellite ray is cast against the true world (buildings, facade
-   detail, furniture, parked cars) and the moving vehicles at that instant. Tree crowns do not
-   block but attenuate (C/N0 - ``foliage_loss_db``).
-2. Specular single-bounce reflections by the mirror-image method: for each wall (vertical
-   rectangle) in range, with the antenna at perpendicular distance alpha in front of it and the
-   satellite in front of it (s . n > 0), the image antenna A' = A - 2 alpha n, the reflection
-   point P = A' + (alpha / s.n) s must lie inside the wall rectangle, and both legs (P -> sky
-   and P -> A) must be free. The excess path is 2 alpha (s . n) = 2 alpha cos(el) cos(daz).
-3. A blocked signal with a valid reflection is tracked as ``nlos_reflected`` (shortest valid
-   excess, C/N0 minus a reflection loss). Without one, a configurable share of blocked signals
-   still arrives as ``nlos_diffuse`` with a random delay no wall model explains; the rest are
-   not tracked. LOS signals that also have a valid reflection get code multipath.
-4. Errors: Klobuchar ionosphere scaled by a true-vs-broadcast factor, Saastamoinen troposphere
-   scaled likewise, a signal-in-space range error per satellite (common to rover and base), the
-   receiver clock (bias, drift, random walk), C/N0-dependent code noise, carrier phase with an
-   integer ambiguity per tracking arc, Doppler from the range rate and clock drift.
+* ``received_power`` (default): every path that reaches the antenna, with its power
+  (``propagation``: the line of sight with roof-edge diffraction; single and double specular
+  facade reflections with Fresnel coefficients of the wall's material for a right-hand circular
+  wave and the antenna's gain for each hand; diffuse scattering, a persistent share of blocked
+  signals), and what the tracking loops make of them (``tracking``: the DLL locks on the
+  strongest path and stays on it while it is not clearly outdone; the other paths within a chip
+  bend its code delay and carrier; C/N0 is the composite's; a signal below the tracking threshold
+  is lost and re-acquired only after a while above the acquisition level). Tree crowns attenuate
+  the direct path (C/N0 - ``foliage_loss_db``).
+* ``shortest_path`` (wave 1, for comparison): a blocked signal arrives by its shortest valid
+  single reflection (C/N0 minus a drawn loss), else a share by a diffuse path; LOS signals with a
+  valid reflection get code multipath from a fixed envelope.
+
+Errors: Klobuchar ionosphere scaled by a true-vs-broadcast factor, Saastamoinen troposphere
+scaled likewise, a signal-in-space range error per satellite (common to rover and base), the
+receiver clock (bias, drift, random walk), C/N0-dependent code noise, carrier phase with an
+integer ambiguity per tracking arc (a new arc when the loop jumps to another path), Doppler from
+the range rate, the tracked path's excess rate and clock drift.
 
 The pseudorange model is exactly the one the solvers invert (``gnss.geometry`` range with the
 Sagnac term, satellite clock minus the broadcast group delay), plus the simulated errors.

@@ -25,7 +25,7 @@ pytestmark = pytest.mark.slow
 
 def test_tracked_paths_are_not_the_corrections_shortest_reflection():
     ds = pg.load_dataset(pg.config_path("run_urban_canyon.yaml"))
-    d = ds.sim_dir
+    d = ds.data.sim_dir
     sc = load_scenario(d / "scenario.yaml")
     frame = ds.frame
     world = true_world(sc)
@@ -40,7 +40,7 @@ def test_tracked_paths_are_not_the_corrections_shortest_reflection():
         k = int(round((float(r["tow_s"]) - tow0) * sc.gnss.rate_hz))
         t = truth[k]
         a_ecef = np.array([float(t["x_m"]), float(t["y_m"]), float(t["z_m"])])
-        st = satellite_states(ds.nav, np.array([r["sat"]]), np.array([int(t["gps_week"])]),
+        st = satellite_states(ds.data.nav, np.array([r["sat"]]), np.array([int(t["gps_week"])]),
                               np.array([float(t["tow_s"]) - 0.075]))
         s = (st.pos_ecef_m[0] - a_ecef) @ frame.R_enu_ecef.T
         s /= np.linalg.norm(s)
