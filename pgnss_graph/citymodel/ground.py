@@ -2,8 +2,9 @@
 
 A city model that carries terrain (CityGML and KML with absolute bases, the simulator's map)
 gives each footprint the ground height at its terrain intersection; an OSM-like one gives every
-base 0. At any point the ground is a plane fitted by weighted least squares to the bases of the
-``k`` nearest footprints (at their centroids; weights fall off beyond ``scale_m``), so sloping
+base 0. At any point the ground is a local surface fitted by weighted least squares to the bases of the
+``k`` nearest footprints (at their centroids; weights fall off beyond ``scale_m``; a quadric
+with ten or more), so sloping
 streets come out sloping and a model without terrain comes out exactly as flat as it says.
 Hand-written (a few lines of batched normal equations) because no interpolator of scipy fits a
 local plane with extrapolation into the streets between the footprints.
@@ -27,7 +28,7 @@ class GroundModel:
     scale_m : distance at which a footprint's weight has halved
     """
 
-    def __init__(self, footprints: list[Footprint], k: int = 12, scale_m: float = 60.0) -> None:
+    def __init__(self, footprints: list[Footprint], k: int = 20, scale_m: float = 60.0) -> None:
         self.centre = np.array([f.xy_m.mean(axis=0) for f in footprints]) if footprints else np.zeros((0, 2))
         self.base = np.array([f.base_m for f in footprints], float) if footprints else np.zeros(0)
         self.k = int(min(k, len(self.base)))
@@ -44,12 +45,17 @@ class GroundModel:
             return np.full(len(q), float(np.median(self.base)))
         d, i = self._tree.query(q, k=self.k)
         w = 1.0 / (1.0 + (d / self.scale_m) ** 2)
-        dx = self.centre[i] - q[:, None, :]  # (m, k, 2), the plane's origin at the query point
-        A = np.concatenate([np.ones(i.shape + (1,)), dx], axis=2)  # (m, k, 3)
+        dx = (self.centre[i] - q[:, None, :]) / self.scale_m  # (m, k, 2), origin at the query point
+        cols = [np.ones(i.shape), dx[..., 0], dx[..., 1]]
+        if self.k >= 10:  # a local quadric: streets curve over the hundred metres a fit spans
+            cols += [dx[..., 0] ** 2, dx[..., 0] * dx[..., 1], dx[..., 1] ** 2]
+        A = np.stack(cols, axis=2)  # (m, k, p)
         AtW = A.transpose(0, 2, 1) * w[:, None, :]
         N = AtW @ A
-        # A small ridge on the slopes keeps collinear neighbours (one row of buildings) solvable.
-        N[:, 1, 1] += 1e-3 * w.sum(axis=1)
-        N[:, 2, 2] += 1e-3 * w.sum(axis=1)
+        # A small ridge on all but the height keeps collinear neighbours (one row of buildings)
+        # solvable and lets few neighbours fall back to a plane.
+        ridge = 1e-2 * w.sum(axis=1)
+        for j in range(1, A.shape[2]):
+            N[:, j, j] += ridge
         rhs = AtW @ self.base[i][:, :, None]
         return np.linalg.solve(N, rhs)[:, 0, 0]
