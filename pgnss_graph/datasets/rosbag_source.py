@@ -93,12 +93,16 @@ def iter_pointclouds(path: str | Path, topic: str = "/lidar/points") -> Iterator
 @dataclass
 class ImuSeries:
     """IMU messages: stamps (UTC Unix ns), orientation quaternions (x, y, z, w; NaN rows when the
-    message has none), angular rates (rad/s) and specific forces (m/s^2) in the IMU frame."""
+    message has none), angular rates (rad/s) and specific forces (m/s^2) in the IMU frame;
+    ``orientation_var_rad2`` (n, 3): the diagonal of each message's orientation covariance (about
+    x, y, z: roll, pitch, yaw variances), None when not read (a yaw variance of
+    ``sensors.imu.UNKNOWN_YAW_VAR_RAD2`` or more says the AHRS gives no heading)."""
 
     stamp_ns: np.ndarray
     quat_xyzw: np.ndarray
     gyro_rad_s: np.ndarray
     acc_m_s2: np.ndarray
+    orientation_var_rad2: np.ndarray | None = None
 
 
 def read_imu(path: str | Path, topic: str = "/imu/data") -> ImuSeries:
@@ -106,16 +110,20 @@ def read_imu(path: str | Path, topic: str = "/imu/data") -> ImuSeries:
     reader = _open(p)
     try:
         conns = _connections(reader, p, topic)
-        st, q, w, a = [], [], [], []
+        st, q, w, a, v = [], [], [], [], []
         for conn, _stamp, raw in reader.messages(connections=conns):
             m = reader.deserialize(raw, conn.msgtype)
             st.append(int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec))
             qq = [m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w]
             # sensor_msgs/Imu: covariance[0] = -1 means "no orientation estimate".
-            q.append(qq if m.orientation_covariance[0] >= 0 else [np.nan] * 4)
+            has_q = m.orientation_covariance[0] >= 0
+            q.append(qq if has_q else [np.nan] * 4)
+            cq = m.orientation_covariance
+            v.append([cq[0], cq[4], cq[8]] if has_q else [np.nan] * 3)
             w.append([m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z])
             a.append([m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z])
     finally:
         reader.close()
     return ImuSeries(np.array(st, np.int64), np.array(q, float).reshape(-1, 4),
-                     np.array(w, float).reshape(-1, 3), np.array(a, float).reshape(-1, 3))
+                     np.array(w, float).reshape(-1, 3), np.array(a, float).reshape(-1, 3),
+                     np.array(v, float).reshape(-1, 3))

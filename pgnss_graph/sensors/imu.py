@@ -4,6 +4,11 @@ One type serves every consumer: the graph's preintegration (``factors.imu``), th
 UKF's prediction and orientation updates, and the perception's attitude (the AHRS orientation
 when the IMU message carries one). A live navigator appends samples as their events arrive, so
 whatever reads the stream at epoch t sees only samples stamped at or before t.
+
+An AHRS without a magnetometer knows roll and pitch but not where north is; its message says so
+with a huge yaw variance (sensor_msgs/Imu has no other way). Such a sample's yaw is never handed
+out as a heading: :meth:`ImuStream.orientation_at` gives its roll and pitch with the caller's
+own yaw, or nothing.
 """
 
 from __future__ import annotations
@@ -12,6 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+#: a published yaw variance (rad^2) at or above this says the AHRS gives no heading: (pi rad)^2
+#: is an error that covers every direction (robot_localization's convention of a huge variance)
+UNKNOWN_YAW_VAR_RAD2 = float(np.pi ** 2)
 
 
 @dataclass
@@ -25,12 +34,15 @@ class ImuStream:
     gyro_rad_s : (n, 3) angular rate, body frame
     R_w_body : (n, 3, 3) AHRS orientation (its reference frame, ENU-like, <- body), NaN rows
         where a message had none; None when no sample had one
+    yaw_known : (n,) bool, False where the message's yaw variance says the AHRS has no heading
+        (its yaw then means nothing); None: every orientation has its heading
     """
 
     t_s: np.ndarray
     acc_m_s2: np.ndarray
     gyro_rad_s: np.ndarray
     R_w_body: np.ndarray | None = None
+    yaw_known: np.ndarray | None = None
     _chunks: list = field(default_factory=list, repr=False)
 
     @classmethod
@@ -47,12 +59,17 @@ class ImuStream:
         ok = np.isfinite(imu.acc_m_s2).all(axis=1) & np.isfinite(imu.gyro_rad_s).all(axis=1)
         o = np.argsort(t[ok], kind="stable")
         q = np.asarray(imu.quat_xyzw, float)[ok][o]
-        Rw = None
+        Rw, known = None, None
         qok = np.isfinite(q).all(axis=1) & (np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 0.5)
         if qok.any():
             Rw = np.full((q.shape[0], 3, 3), np.nan)
             Rw[qok] = Rotation.from_quat(q[qok]).as_matrix() @ R.T
-        return cls(t[ok][o], (imu.acc_m_s2[ok] @ R.T)[o], (imu.gyro_rad_s[ok] @ R.T)[o], Rw)
+            var = getattr(imu, "orientation_var_rad2", None)
+            if var is not None:
+                yaw_var = np.asarray(var, float)[ok][o][:, 2]
+                unknown = np.isfinite(yaw_var) & (yaw_var >= UNKNOWN_YAW_VAR_RAD2)
+                known = ~unknown if unknown.any() else None
+        return cls(t[ok][o], (imu.acc_m_s2[ok] @ R.T)[o], (imu.gyro_rad_s[ok] @ R.T)[o], Rw, known)
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -62,7 +79,8 @@ class ImuStream:
         a = int(np.searchsorted(self.t_s, t_from_s, "right"))
         b = int(np.searchsorted(self.t_s, t_to_s, "right"))
         return ImuStream(self.t_s[a:b], self.acc_m_s2[a:b], self.gyro_rad_s[a:b],
-                         None if self.R_w_body is None else self.R_w_body[a:b])
+                         None if self.R_w_body is None else self.R_w_body[a:b],
+                         None if self.yaw_known is None else self.yaw_known[a:b])
 
     def append(self, other: "ImuStream") -> None:
         """Add later samples (a live stream growing event by event); older ones are ignored."""
@@ -80,6 +98,10 @@ class ImuStream:
             theirs = (other.R_w_body[keep] if other.R_w_body is not None
                       else np.full((int(keep.sum()), 3, 3), np.nan))
             self.R_w_body = np.concatenate([mine, theirs])
+        if other.yaw_known is not None or self.yaw_known is not None:
+            mine = self.yaw_known if self.yaw_known is not None else np.ones(n_old, bool)
+            theirs = other.yaw_known[keep] if other.yaw_known is not None else np.ones(int(keep.sum()), bool)
+            self.yaw_known = np.concatenate([mine, theirs])
 
     def drop_before(self, t_s: float) -> None:
         """Forget samples older than ``t_s`` (bounded memory in long live runs)."""
@@ -88,6 +110,8 @@ class ImuStream:
             self.t_s, self.acc_m_s2, self.gyro_rad_s = self.t_s[a:], self.acc_m_s2[a:], self.gyro_rad_s[a:]
             if self.R_w_body is not None:
                 self.R_w_body = self.R_w_body[a:]
+            if self.yaw_known is not None:
+                self.yaw_known = self.yaw_known[a:]
 
     def covers(self, t0_s: float, t1_s: float, max_gap_s: float) -> bool:
         """Samples span [t0, t1] (the last one held for at most ``max_gap_s``) with no gap longer
@@ -114,9 +138,27 @@ class ImuStream:
         keep = dts > 0
         return dts[keep], self.gyro_rad_s[j[keep]], self.acc_m_s2[j[keep]], stale[keep]
 
-    def orientation_at(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True) -> np.ndarray | None:
+    def orientation_at(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True,
+                       yaw_from: np.ndarray | None = None) -> np.ndarray | None:
         """(3, 3) AHRS orientation of the sample nearest ``t_s`` (``causal``: the latest at or
-        before it), None beyond ``max_gap_s`` or without orientation."""
+        before it), None beyond ``max_gap_s`` or without orientation.
+
+        A sample without heading (``yaw_known`` False) gives None, unless ``yaw_from`` (3, 3), a
+        rotation ENU <- body whose yaw the caller has (its own estimate), is given: then the
+        AHRS's roll and pitch with that yaw (ZYX). A sample with heading is returned as it is.
+        """
+        got = self.orientation_sample(t_s, max_gap_s, causal)
+        if got is None:
+            return None
+        R, known = got
+        if known:
+            return R
+        return None if yaw_from is None else with_yaw_of(R, np.asarray(yaw_from, float))
+
+    def orientation_sample(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True
+                           ) -> tuple[np.ndarray, bool] | None:
+        """(R (3, 3), yaw_known) of the sample :meth:`orientation_at` picks, None as there; with
+        ``yaw_known`` False only R's roll and pitch are the AHRS's measurement."""
         if self.R_w_body is None or len(self) == 0:
             return None
         j = int(np.searchsorted(self.t_s, t_s, "right"))
@@ -127,7 +169,19 @@ class ImuStream:
         i = min(cands, key=lambda i: abs(self.t_s[i] - t_s))
         if abs(self.t_s[i] - t_s) > max_gap_s or not np.isfinite(self.R_w_body[i]).all():
             return None
-        return self.R_w_body[i]
+        return self.R_w_body[i], bool(self.yaw_known is None or self.yaw_known[i])
 
 
-__all__ = ["ImuStream"]
+def with_yaw_of(R_tilt: np.ndarray, R_yaw: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation with the roll and pitch (ZYX) of ``R_tilt`` and the yaw of ``R_yaw``.
+
+    Both are ENU <- body rotations; the yaw is the heading of the body x axis (ZYX), so
+    Rz(yaw(R_yaw)) Rz(-yaw(R_tilt)) R_tilt keeps R_tilt's tilt exactly.
+    """
+    yaw_t = float(np.arctan2(R_tilt[1, 0], R_tilt[0, 0]))
+    yaw_y = float(np.arctan2(R_yaw[1, 0], R_yaw[0, 0]))
+    c, s = np.cos(yaw_y - yaw_t), np.sin(yaw_y - yaw_t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_tilt
+
+
+__all__ = ["ImuStream", "UNKNOWN_YAW_VAR_RAD2", "with_yaw_of"]
