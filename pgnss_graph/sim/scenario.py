@@ -229,10 +229,41 @@ class ImuGrade(str, Enum):
     TACTICAL = "tactical"
 
 
+class AhrsHeading(str, Enum):
+    """Where the AHRS's attitude comes from (``sim/imu.py``, ``sim/ahrs.py``)."""
+
+    GYRO_MAG = "gyro_mag"      # complementary filter: gyro + accelerometer tilt + magnetometer
+    GYRO_ONLY = "gyro_only"    # the same without magnetometer: heading drifts with the gyro bias
+    NONE = "none"              # roll and pitch only; the published yaw variance says "unknown"
+    NEAR_TRUTH = "near_truth"  # the true attitude plus a slow sinusoid (the old simulator)
+
+
+class Ahrs(_Model):
+    """The orientation the IMU message carries: a complementary filter on the simulated samples.
+
+    Roll/pitch are pulled toward the accelerometer's tilt (so they err under acceleration and
+    in turns), heading toward a magnetometer whose error is a constant offset (declination,
+    installation) plus a disturbance ``floor + near * exp(-d / decay)`` times a unit process
+    correlated over ``mag_correlation_m`` of the drive, ``d`` the distance to the nearest wall.
+    """
+
+    heading: AhrsHeading = AhrsHeading.GYRO_MAG
+    tilt_time_constant_s: float = Field(10.0, gt=0, description="pull toward the gravity direction")
+    heading_time_constant_s: float = Field(10.0, gt=0, description="pull toward the magnetometer")
+    mag_near_wall_deg: float = Field(8.0, ge=0, description="disturbance amplitude at a wall")
+    mag_decay_m: float = Field(10.0, gt=0, description="its decay with the distance to the wall")
+    mag_floor_deg: float = Field(0.5, ge=0, description="disturbance amplitude far from walls")
+    mag_correlation_m: float = Field(20.0, gt=0, description="along the drive")
+    mag_offset_sigma_deg: float = Field(1.0, ge=0, description="constant declination/installation error")
+    mag_noise_deg: float = Field(1.0, ge=0, description="white noise of each magnetometer sample")
+    initial_heading_sigma_deg: float = Field(3.0, ge=0, description="gyro_only: heading error at the start")
+
+
 class Imu(_Model):
     rate_hz: float = Field(100.0, gt=0, le=2000)
     grade: ImuGrade = ImuGrade.AUTOMOTIVE
     enabled: bool = True
+    ahrs: Ahrs = Ahrs()
 
 
 class Scenario(_Model):

@@ -225,7 +225,8 @@ def _simulate_into(sc: Scenario, d: Path, progress: Callable[[str, float], None]
     R_bl = _rpy_to_R(ext.lidar_rpy_deg)
     lidar = LidarModel(sc.lidar, R_bl, np.array(ext.lidar_translation_m))
     lat0, _, _ = ecef_to_geodetic(frame.origin_ecef_m)
-    imu = simulate_imu(sc.imu, traj, duration, float(lat0), r_imu) if sc.imu.enabled else None
+    imu = (simulate_imu(sc.imu, traj, duration, float(lat0), r_imu, world.walls)
+           if sc.imu.enabled else None)
     t0_gps = float(gps_seconds(*start))
     bag = BagWriter(d / "sensors")
     n_frames = int(np.floor(duration * sc.lidar.rate_hz)) if sc.lidar.enabled else 0
