@@ -92,7 +92,7 @@ class OfflineBatch:
                 continue
             R_att = pose.rotation().matrix()
             if self.settings.ahrs_attitude:
-                ahrs = nav.imu.orientation_at(r.epoch.t_s, causal=False)
+                ahrs = nav.imu.orientation_at(r.epoch.t_s, causal=False, yaw_from=R_att)
                 R_att = ahrs if ahrs is not None else R_att
             d = dec.decide(r.epoch, R_att, np.asarray(pose.translation()), r.lidar)
             self.decisions[k] = d

@@ -243,7 +243,8 @@ class Navigator:
         sigma_h = self._predicted_sigma(rel, ep.t_s, P_pred)
         # 2. front end at the prediction
         R_att = guess.rotation().matrix()
-        ahrs = self.imu.orientation_at(ep.t_s) if self.s.ahrs_attitude else None
+        # an AHRS without heading lends its roll and pitch only: the yaw stays the prediction's
+        ahrs = self.imu.orientation_at(ep.t_s, yaw_from=R_att) if self.s.ahrs_attitude else None
         if ahrs is not None:
             R_att = ahrs
         le = self.lidar.at_epoch(ep.t_s) if self.lidar is not None else None

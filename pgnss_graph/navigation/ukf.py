@@ -290,7 +290,7 @@ class UkfNavigator:
         pose = ukf.pose
         R_att = pose.rotation().matrix()
         if self.front.ahrs_attitude:
-            ahrs = self.imu.orientation_at(ep0.t_s)
+            ahrs = self.imu.orientation_at(ep0.t_s, yaw_from=R_att)  # no AHRS heading: the filter's
             R_att = ahrs if ahrs is not None else R_att
         Pp = ukf.block_cov("p")
         sigma_h = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
@@ -314,9 +314,11 @@ class UkfNavigator:
             if info.accepted:
                 self._last_prior = k
         if s.use_imu_orientation and not just_started:
-            Rm = self.imu.orientation_at(ep.t_s)
-            if Rm is not None:
-                self._note(ukf.update_orientation(Rm, self.rot_cov, s.gate_probability), "imu_orientation")
+            got = self.imu.orientation_sample(ep.t_s)
+            if got is not None and got[1]:
+                self._note(ukf.update_orientation(got[0], self.rot_cov, s.gate_probability), "imu_orientation")
+            elif got is not None:  # an AHRS without heading measures roll and pitch only
+                self._note(ukf.update_tilt(got[0], self.rot_cov[:2, :2], s.gate_probability), "imu_orientation")
         if s.use_gnss:
             info, key = self._gnss_update(ukf, ep)
             if info is not None:

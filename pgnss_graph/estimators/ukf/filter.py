@@ -17,7 +17,7 @@ from ...gnss.constants import C_M_S, OMEGA_E_GPS_RAD_S
 from ...gnss.epochs import GnssEpoch
 from ...gnss.geometry import geometric_range_m
 from ...lidar.odometry import RelativePose
-from ...sensors.imu import ImuStream
+from ...sensors.imu import ImuStream, with_yaw_of
 from ...sim.imu import GRAVITY_M_S2
 from .settings import UkfSettings
 from .sigma_points import Block, SigmaPointFilter, State, StateBatch, StateLayout, UpdateInfo, sym
@@ -308,6 +308,25 @@ class Ukf(SigmaPointFilter):
         return self.update(h, np.zeros(3), np.asarray(cov3, float), batch=True,
                            gate_probability=gate_probability, label="imu_orientation")
 
+    def update_tilt(self, R_meas: np.ndarray | gtsam.Rot3, cov2: np.ndarray,
+                    gate_probability: float | None = None) -> UpdateInfo:
+        """Roll and pitch of an AHRS that gives no heading: the measured up direction in the body
+        frame, (R_ig R)^T e_z against R_meas^T e_z, its x and y components (small tilts: -pitch,
+        roll errors about body y and x). ``cov2`` (2, 2): variances about body x and y (roll,
+        pitch), as the first block of :meth:`update_orientation`'s ``cov3``; the yaw of
+        ``R_meas`` does not enter."""
+        Rm = rot_matrix(R_meas)
+        up_meas = Rm[2, :2]
+        c = np.asarray(cov2, float)
+        cov = np.array([[c[1, 1], -c[1, 0]], [-c[0, 1], c[0, 0]]])  # (x, y) of up = (-d_pitch, d_roll)
+
+        def h(X: StateBatch) -> np.ndarray:
+            M = np.einsum("nij,njk->nik", X["theta_ig"], X["theta"])
+            return M[:, 2, :2] - up_meas
+
+        return self.update(h, np.zeros(2), cov, batch=True, gate_probability=gate_probability,
+                           label="imu_tilt")
+
     def _update_differenced(self, epoch: GnssEpoch, T_ecef_enu: gtsam.Pose3, lever_arm_m: np.ndarray,
                             systems: Sequence[str] | None, use_sd: bool) -> UpdateInfo | None:
         """Gated update with fault exclusion: while the NIS fails the gate, drop the satellite
@@ -442,7 +461,8 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
     (Doppler velocity, or the GNSS displacement) with the body-frame direction of motion from
     the odometry (default: forward). A start while moving (the Doppler says so, whatever the
     accelerometers) takes the Doppler's velocity and, with an IMU orientation, its roll and pitch
-    too. None while no heading is available yet."""
+    too. An AHRS without heading (``ImuStream.yaw_known``) lends roll and pitch only: the yaw
+    comes from the motion, as without an AHRS. None while no heading is available yet."""
     s = settings
     t0, t1 = buf[0][0], ep.t_s
     info: dict = {"epoch": k}
@@ -451,6 +471,7 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
     rp_sigma = s.init_roll_pitch_sigma_rad
     static = True
     R_meas = None
+    tilt = None  # an orientation whose roll and pitch (only) are the AHRS's
     if imu is not None and len(imu.t_s):
         m = (imu.t_s >= t0 - 1e-6) & (imu.t_s <= t1 + 1e-6)
         if m.sum() >= 2:
@@ -461,7 +482,9 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
             if not static:
                 rp_sigma = 3 * rp_sigma  # accelerations bias the gravity direction
         if s.use_imu_orientation:
-            R_meas = imu.orientation_at(t1)
+            got = imu.orientation_sample(t1)
+            if got is not None:
+                R_meas, tilt = (got[0], None) if got[1] else (None, got[0])
     else:
         rp_sigma = max(rp_sigma, 0.05)  # ground vehicle assumed near level
     pts = np.array([b[1] for b in buf])
@@ -500,6 +523,10 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
         yaw_sigma = float(np.clip(0.3 / speed, 0.03, 0.5))
         info["heading"] = "doppler"
         static, v0 = False, vel.copy()
+        if tilt is not None:  # moving: the AHRS's tilt, not the accelerations' (as above)
+            r_ypr = gtsam.Rot3(tilt).ypr()
+            pitch, roll = float(r_ypr[1]), float(r_ypr[2])
+            rp_sigma = s.init_roll_pitch_sigma_rad
     elif moved >= s.heading_init_distance_m:
         d = pts[-1] - pts[0]
         yaw = float(np.arctan2(d[1], d[0])) - body_dir
@@ -518,6 +545,8 @@ def initial_filter(settings: UkfSettings, buf: list[tuple[float, np.ndarray]], e
     averaged = static and moved < s.heading_init_distance_m
     ant = pts.mean(axis=0) if averaged else pts[-1]
     p0 = ant - R0 @ lever
+    if R_meas is None and tilt is not None:
+        R_meas = with_yaw_of(tilt, R0)  # its tilt misalignment only: the AHRS has no yaw to offset
     R_ig = R_meas @ R0.T if R_meas is not None else np.eye(3)
     vel_sigma = s.init_vel_sigma_m_s if static else max(s.init_vel_sigma_m_s, 1.0)
     spread = np.std(pts, axis=0) if averaged and len(pts) > 1 else np.zeros(3)

@@ -1,0 +1,73 @@
+"""A data set whose AHRS gives no heading (``imu.ahrs.heading: none``: roll and pitch only, a
+huge yaw variance in every message, a yaw that is the gyro's integral from a random start).
+
+The reader flags every sample; the fusion navigator and the UKF run on it, and neither uses the
+yaw it did not get: turning every published yaw by 100 degrees changes none of their estimates.
+The UKF starts from the Doppler's heading, and still takes roll and pitch from the AHRS.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pgnss_graph as pg
+from pgnss_graph.config import RunConfig
+from pgnss_graph.sim.scenario import load_scenario, scenario_to_yaml
+
+
+@pytest.fixture(scope="module")
+def no_heading(tmp_path_factory):
+    root = tmp_path_factory.mktemp("no_heading")
+    sc = load_scenario("short_test")
+    sc.name = "short_no_heading"
+    sc.vehicle.duration_s = 20.0
+    sc.imu.ahrs.heading = "none"
+    (root / "scenario.yaml").write_text(scenario_to_yaml(sc))
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PGNSS_CACHE_DIR", str(root / "cache"))
+    cfg = RunConfig.model_validate({"name": sc.name, "plots": False, "methods": ["fusion_fixed_lag", "ukf"],
+                                    "dataset": {"kind": "simulated", "scenario": str(root / "scenario.yaml")}})
+    try:
+        yield pg.load_dataset(cfg)
+    finally:
+        mp.undo()
+
+
+def _turn_published_yaw(ds, angle_rad: float) -> None:
+    imu = ds.data.imu()
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    imu.R_w_body = np.einsum("ij,njk->nik", Rz, imu.R_w_body)
+
+
+def _runs(ds):
+    lid = ds.recorded_lidar()
+    fusion = pg.navigator(ds, "fusion", lidar=lid).run(ds.recorded_events(lid))
+    lid = ds.recorded_lidar()
+    ukf = pg.ukf(ds, lidar=lid).run(ds.recorded_events(lid))
+    return fusion, ukf
+
+
+def test_no_heading_is_read_and_never_used(no_heading):
+    ds = no_heading
+    imu = ds.data.imu()
+    assert imu.yaw_known is not None and not imu.yaw_known.any()
+    assert imu.orientation_at(float(imu.t_s[10])) is None
+    fusion, ukf = _runs(ds)
+    tr_f, tr_fs, tr_u = fusion.trajectory(), fusion.trajectory(smoothed=True), ukf.trajectory()
+    assert tr_f.available.all() and tr_u.available.sum() >= 0.5 * len(tr_u)
+    # 20 s is the UKF's start-up (from 20 m) more than anything: 9.8 m with every AHRS mode
+    # (gyro_mag 9.8, near_truth 9.8, none 9.7 m); on the 30 s drive 1.11 / 1.05 / 1.26 m
+    assert pg.evaluate(tr_fs, ds.truth).h_mean_m < 2.0 and pg.evaluate(tr_u, ds.truth).h_mean_m < 15.0
+    assert ukf.init_info["heading"] == "doppler"          # not the AHRS's yaw
+    assert ukf.counts["imu_orientation"] > 0               # its roll and pitch are used
+    _turn_published_yaw(ds, np.deg2rad(100.0))
+    try:
+        fusion_b, ukf_b = _runs(ds)
+    finally:
+        _turn_published_yaw(ds, -np.deg2rad(100.0))
+    for a, b in ((tr_f, fusion_b.trajectory()), (tr_fs, fusion_b.trajectory(smoothed=True)),
+                 (tr_u, ukf_b.trajectory())):
+        assert np.array_equal(a.available, b.available)
+        assert np.allclose(a.pos_ecef_m[a.available], b.pos_ecef_m[b.available], rtol=0.0, atol=1e-6)
