@@ -28,7 +28,7 @@ from ..factors.pose_prior import position_prior_factor
 from ..factors.robust import robustify
 from ..trajectory import Trajectory
 from .matching import CityModelMatcher, PriorMatch, freed_match
-from .navigator import EpochRecord, Navigator
+from .navigator import EpochRecord, Navigator, heading_stand_in
 from .nlos import EpochDecisions, NlosDecider
 from .settings import NavigatorSettings
 
@@ -92,7 +92,8 @@ class OfflineBatch:
                 continue
             R_att = pose.rotation().matrix()
             if self.settings.ahrs_attitude:
-                ahrs = nav.imu.orientation_at(r.epoch.t_s, causal=False, yaw_from=R_att)
+                vel = est.vel_enu_m_s[k] if est.vel_enu_m_s is not None else None
+                ahrs = nav.imu.orientation_at(r.epoch.t_s, causal=False, yaw_from=heading_stand_in(R_att, vel))
                 R_att = ahrs if ahrs is not None else R_att
             d = dec.decide(r.epoch, R_att, np.asarray(pose.translation()), r.lidar)
             self.decisions[k] = d

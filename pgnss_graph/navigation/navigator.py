@@ -243,8 +243,11 @@ class Navigator:
         sigma_h = self._predicted_sigma(rel, ep.t_s, P_pred)
         # 2. front end at the prediction
         R_att = guess.rotation().matrix()
-        # an AHRS without heading lends its roll and pitch only: the yaw stays the prediction's
-        ahrs = self.imu.orientation_at(ep.t_s, yaw_from=R_att) if self.s.ahrs_attitude else None
+        # an AHRS without heading lends its roll and pitch only: the yaw is the navigator's own
+        ahrs = None
+        if self.s.ahrs_attitude:
+            ahrs = self.imu.orientation_at(ep.t_s, yaw_from=heading_stand_in(
+                R_att, est.last.vel_enu if started else None))
         if ahrs is not None:
             R_att = ahrs
         le = self.lidar.at_epoch(ep.t_s) if self.lidar is not None else None
@@ -386,6 +389,27 @@ class Navigator:
                     hist[kk] = self._estimate(kk, e, smoothed=True)
         name = name or (self.name if smoothed else self.name + "_filter")
         return Trajectory.from_estimates(hist, self.platform.frame, name)
+
+
+#: below this horizontal speed (m/s) the estimated velocity's direction is no heading
+HEADING_MIN_SPEED_M_S = 2.0
+
+
+def heading_stand_in(R_pred: np.ndarray, vel_enu_m_s: np.ndarray | None) -> np.ndarray:
+    """(3, 3) rotation ENU <- body whose yaw stands in for an AHRS that gives none.
+
+    While driving (``vel_enu_m_s`` (3,) at least ``HEADING_MIN_SPEED_M_S`` horizontally) the
+    heading of the estimated velocity: a GNSS-only graph does not observe its yaw (its rotation
+    turns freely: on the short drive it ended up 110-180 deg off), its velocity does. Otherwise
+    ``R_pred``, the prediction's own rotation. A vehicle reversing would be 180 deg off.
+    """
+    if vel_enu_m_s is None or not np.isfinite(vel_enu_m_s).all():
+        return R_pred
+    if float(np.hypot(vel_enu_m_s[0], vel_enu_m_s[1])) < HEADING_MIN_SPEED_M_S:
+        return R_pred
+    yaw = float(np.arctan2(vel_enu_m_s[1], vel_enu_m_s[0]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def predict_with_odometry(last: gtsam.Pose3, rel: RelativePose, motion: gtsam.Pose3,
