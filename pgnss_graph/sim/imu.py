@@ -12,6 +12,7 @@ attitude with small slow errors, as the simulator had it before.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,7 +20,10 @@ from ..gnss.constants import OMEGA_E_GPS_RAD_S
 from .ahrs import (NO_HEADING_YAW_VAR_RAD2, complementary_ahrs, distance_to_walls_m,
                    magnetometer_heading_error, wrap_pi)
 from .scenario import AhrsHeading, Imu, ImuGrade
-from .trajectory import Trajectory
+from .trajectory import MotionSample, Trajectory
+
+if TYPE_CHECKING:
+    from ..citymodel.mesh import Walls
 
 GRAVITY_M_S2 = 9.80665
 
@@ -50,7 +54,7 @@ class ImuSamples:
 
 
 def simulate_imu(cfg: Imu, traj: Trajectory, duration_s: float, lat_rad: float,
-                 rng: np.random.Generator, walls=None) -> ImuSamples:
+                 rng: np.random.Generator, walls: Walls | None = None) -> ImuSamples:
     """IMU at ``cfg.rate_hz`` over [0, duration]; IMU frame = body frame.
 
     Parameters
@@ -98,8 +102,8 @@ def simulate_imu(cfg: Imu, traj: Trajectory, duration_s: float, lat_rad: float,
                       gyr_bias)
 
 
-def ahrs_attitude(cfg: Imu, m, acc_m_s2: np.ndarray, gyro_rad_s: np.ndarray, dt_s: float, walls,
-                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+def ahrs_attitude(cfg: Imu, m: MotionSample, acc_m_s2: np.ndarray, gyro_rad_s: np.ndarray, dt_s: float,
+                  walls: Walls | None, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """The AHRS's roll, pitch, yaw (n,) each (rad, ZYX, ENU <- body) from the published samples.
 
     Parameters
