@@ -19,7 +19,7 @@ WAVE1_SHA256_16 = {"rover.obs": "945c3441ecab9d6c", "base.obs": "a11352bd77c7079
 def test_preset_fills_only_what_the_file_leaves_out(tmp_path):
     sc = load_scenario("urban_canyon_wave1")
     assert sc.physics == Physics.WAVE1 and sc.gnss.signal_model == SignalModel.SHORTEST_PATH
-    assert sc.city.terrain_max_grade == 0.0
+    assert sc.city.terrain_max_grade == 0.0 and sc.imu.ahrs.heading == "near_truth"
     p = tmp_path / "s.yaml"
     p.write_text("physics: wave1\ncity: {terrain_max_grade: 0.05}\n")
     sc = load_scenario(p)
@@ -33,10 +33,13 @@ def test_wave1_reproduces_the_wave1_simulator(tmp_path, via):
     if via == "fields":
         sc.gnss.signal_model = "shortest_path"
         sc.city.terrain_max_grade = 0.0
+        sc.imu.ahrs.heading = "near_truth"
     else:
-        sc = type(sc).model_validate({**sc.model_dump(exclude={"gnss", "city"}), "physics": "wave1",
+        imu = sc.imu.model_dump()
+        imu["ahrs"].pop("heading")
+        sc = type(sc).model_validate({**sc.model_dump(exclude={"gnss", "city", "imu"}), "physics": "wave1",
                                       "gnss": sc.gnss.model_dump(exclude={"signal_model"}),
-                                      "city": sc.city.model_dump(exclude={"terrain_max_grade"})})
+                                      "city": sc.city.model_dump(exclude={"terrain_max_grade"}), "imu": imu})
     out = tmp_path / "ds"
     simulate(sc, out)
     got = {f: hashlib.sha256((out / f).read_bytes()).hexdigest()[:16] for f in WAVE1_SHA256_16}
