@@ -54,7 +54,7 @@ class GroundModel:
         N = AtW @ A
         # A small ridge on all but the height keeps collinear neighbours (one row of buildings)
         # solvable and lets few neighbours fall back to a plane.
-        ridge = 1e-2 * w.sum(axis=1)
+        ridge = 1e-5 * w.sum(axis=1)
         for j in range(1, A.shape[2]):
             N[:, j, j] += ridge
         rhs = AtW @ self.base[i][:, :, None]

@@ -6,7 +6,7 @@ import numpy as np
 
 from pgnss_graph.citymodel.footprints import Footprint, rectangle
 from pgnss_graph.citymodel.ground import GroundModel
-from pgnss_graph.citymodel.scan_matching import _sample_ground
+from pgnss_graph.citymodel.scan_matching import MatchSettings, ModelCloud
 
 
 def _plane(xy):
@@ -40,7 +40,9 @@ def test_a_model_without_terrain_is_flat():
 
 def test_scan_matching_ground_follows_the_slope():
     fps = _blocks(_plane)
-    pts, nrm = _sample_ground(fps, 2.0, pad_m=10.0)
+    cloud = ModelCloud(fps, MatchSettings(ground=True, ground_spacing_m=2.0, radius_m=10.0))
+    up_facing = cloud.normals[:, 2] > 0.5  # the ground samples (walls face sideways)
+    pts, nrm = cloud.points[up_facing], cloud.normals[up_facing]
     assert len(pts) > 1000
     assert np.max(np.abs(pts[:, 2] - _plane(pts[:, :2]))) < 1e-3
     up = np.array([-0.06, 0.025, 1.0]) / np.linalg.norm([-0.06, 0.025, 1.0])
