@@ -304,6 +304,16 @@ class UkfNavigator:
                 else ukf.update_pseudoranges(ep, self.T_ecef_enu, self.lever, systems))
         return info, ("dd" if use_sd else "pr_diff")
 
+    def _orientation_cov(self, t_s: float) -> np.ndarray:
+        """(3, 3) noise of an AHRS orientation update: the settings' floor, or what the message
+        states for itself where that is larger (an AHRS knows its own error better than a
+        setting; read from the data as it arrives, so causal)."""
+        stated = self.imu.stated_sigma_rad(t_s)
+        floor = np.asarray(self.s.orientation_sigma_rad, float)
+        if stated is None:
+            return self.rot_cov
+        return np.diag(np.fmax(floor, np.nan_to_num(stated, nan=0.0)) ** 2)
+
     def _updates(self, ep, k: int, pm, lost: bool, just_started: bool) -> None:
         """City-model prior, IMU orientation and GNSS updates of the epoch."""
         s, ukf = self.s, self.ukf
@@ -315,10 +325,11 @@ class UkfNavigator:
                 self._last_prior = k
         if s.use_imu_orientation and not just_started:
             got = self.imu.orientation_sample(ep.t_s)
+            rot_cov = self._orientation_cov(ep.t_s)
             if got is not None and got[1]:
-                self._note(ukf.update_orientation(got[0], self.rot_cov, s.gate_probability), "imu_orientation")
+                self._note(ukf.update_orientation(got[0], rot_cov, s.gate_probability), "imu_orientation")
             elif got is not None:  # an AHRS without heading measures roll and pitch only
-                self._note(ukf.update_tilt(got[0], self.rot_cov[:2, :2], s.gate_probability), "imu_orientation")
+                self._note(ukf.update_tilt(got[0], rot_cov[:2, :2], s.gate_probability), "imu_orientation")
         if s.use_gnss:
             info, key = self._gnss_update(ukf, ep)
             if info is not None:

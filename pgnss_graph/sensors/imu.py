@@ -36,6 +36,8 @@ class ImuStream:
         where a message had none; None when no sample had one
     yaw_known : (n,) bool, False where the message's yaw variance says the AHRS has no heading
         (its yaw then means nothing); None: every orientation has its heading
+    orientation_var_rad2 : (n, 3) the roll, pitch, yaw variances each message states (NaN where
+        it states none); None: not stated
     """
 
     t_s: np.ndarray
@@ -43,6 +45,7 @@ class ImuStream:
     gyro_rad_s: np.ndarray
     R_w_body: np.ndarray | None = None
     yaw_known: np.ndarray | None = None
+    orientation_var_rad2: np.ndarray | None = None
     _chunks: list = field(default_factory=list, repr=False)
 
     @classmethod
@@ -59,17 +62,18 @@ class ImuStream:
         ok = np.isfinite(imu.acc_m_s2).all(axis=1) & np.isfinite(imu.gyro_rad_s).all(axis=1)
         o = np.argsort(t[ok], kind="stable")
         q = np.asarray(imu.quat_xyzw, float)[ok][o]
-        Rw, known = None, None
+        Rw, known, var_o = None, None, None
         qok = np.isfinite(q).all(axis=1) & (np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 0.5)
         if qok.any():
             Rw = np.full((q.shape[0], 3, 3), np.nan)
             Rw[qok] = Rotation.from_quat(q[qok]).as_matrix() @ R.T
             var = getattr(imu, "orientation_var_rad2", None)
             if var is not None:
-                yaw_var = np.asarray(var, float)[ok][o][:, 2]
+                var_o = np.asarray(var, float)[ok][o].reshape(-1, 3)
+                yaw_var = var_o[:, 2]
                 unknown = np.isfinite(yaw_var) & (yaw_var >= UNKNOWN_YAW_VAR_RAD2)
                 known = ~unknown if unknown.any() else None
-        return cls(t[ok][o], (imu.acc_m_s2[ok] @ R.T)[o], (imu.gyro_rad_s[ok] @ R.T)[o], Rw, known)
+        return cls(t[ok][o], (imu.acc_m_s2[ok] @ R.T)[o], (imu.gyro_rad_s[ok] @ R.T)[o], Rw, known, var_o)
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -80,7 +84,8 @@ class ImuStream:
         b = int(np.searchsorted(self.t_s, t_to_s, "right"))
         return ImuStream(self.t_s[a:b], self.acc_m_s2[a:b], self.gyro_rad_s[a:b],
                          None if self.R_w_body is None else self.R_w_body[a:b],
-                         None if self.yaw_known is None else self.yaw_known[a:b])
+                         None if self.yaw_known is None else self.yaw_known[a:b],
+                         None if self.orientation_var_rad2 is None else self.orientation_var_rad2[a:b])
 
     def append(self, other: "ImuStream") -> None:
         """Add later samples (a live stream growing event by event); older ones are ignored."""
@@ -102,6 +107,12 @@ class ImuStream:
             mine = self.yaw_known if self.yaw_known is not None else np.ones(n_old, bool)
             theirs = other.yaw_known[keep] if other.yaw_known is not None else np.ones(int(keep.sum()), bool)
             self.yaw_known = np.concatenate([mine, theirs])
+        if other.orientation_var_rad2 is not None or self.orientation_var_rad2 is not None:
+            mine = (self.orientation_var_rad2 if self.orientation_var_rad2 is not None
+                    else np.full((n_old, 3), np.nan))
+            theirs = (other.orientation_var_rad2[keep] if other.orientation_var_rad2 is not None
+                      else np.full((int(keep.sum()), 3), np.nan))
+            self.orientation_var_rad2 = np.concatenate([mine, theirs])
 
     def drop_before(self, t_s: float) -> None:
         """Forget samples older than ``t_s`` (bounded memory in long live runs)."""
@@ -112,6 +123,8 @@ class ImuStream:
                 self.R_w_body = self.R_w_body[a:]
             if self.yaw_known is not None:
                 self.yaw_known = self.yaw_known[a:]
+            if self.orientation_var_rad2 is not None:
+                self.orientation_var_rad2 = self.orientation_var_rad2[a:]
 
     def covers(self, t0_s: float, t1_s: float, max_gap_s: float) -> bool:
         """Samples span [t0, t1] (the last one held for at most ``max_gap_s``) with no gap longer
@@ -170,6 +183,17 @@ class ImuStream:
         if abs(self.t_s[i] - t_s) > max_gap_s or not np.isfinite(self.R_w_body[i]).all():
             return None
         return self.R_w_body[i], bool(self.yaw_known is None or self.yaw_known[i])
+
+    def stated_sigma_rad(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True) -> np.ndarray | None:
+        """(3,) roll, pitch, yaw standard deviations the sample :meth:`orientation_sample` picks
+        states for itself (NaN where it states none), None without such a sample."""
+        if self.orientation_var_rad2 is None or self.orientation_sample(t_s, max_gap_s, causal) is None:
+            return None
+        j = int(np.searchsorted(self.t_s, t_s, "right"))
+        cands = [i for i in ([j - 1] if causal else (j - 1, j)) if 0 <= i < len(self)]
+        i = min(cands, key=lambda i: abs(self.t_s[i] - t_s))
+        v = self.orientation_var_rad2[i]
+        return np.sqrt(np.where(np.isfinite(v) & (v >= 0), v, np.nan))
 
 
 def with_yaw_of(R_tilt: np.ndarray, R_yaw: np.ndarray) -> np.ndarray:

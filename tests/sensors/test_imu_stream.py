@@ -57,3 +57,17 @@ def test_with_yaw_of_keeps_the_tilt_exactly():
         yaw = rng.uniform(-np.pi, np.pi)
         R = with_yaw_of(Rotation.from_euler("ZYX", ypr).as_matrix(), Rotation.from_euler("Z", yaw).as_matrix())
         assert Rotation.from_matrix(R).as_euler("ZYX") == pytest.approx([yaw, ypr[1], ypr[2]], abs=1e-12)
+
+
+def test_the_stated_orientation_error_travels_with_its_sample():
+    s = ImuStream.from_series(_series(4e-3))
+    sig = s.stated_sigma_rad(T0_S + 0.1)
+    assert np.allclose(sig, np.sqrt([1e-4, 1e-4, 4e-3]))
+    # Through a live stream built slice by slice, and none where a message states none.
+    live = ImuStream.empty()
+    live.append(s.slice(T0_S - 1, T0_S + 0.05))
+    live.append(s.slice(T0_S + 0.05, T0_S + 1))
+    assert np.allclose(live.stated_sigma_rad(T0_S + 0.1), sig)
+    assert ImuStream.from_series(_series(None)).stated_sigma_rad(T0_S + 0.1) is None
+    assert s.stated_sigma_rad(T0_S + 5.0) is None  # beyond the samples
+

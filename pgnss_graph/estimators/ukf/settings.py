@@ -54,6 +54,7 @@ class UkfSettings(BaseModel):
     heading_init_distance_m: float = Field(15.0, gt=0, description="GNSS displacement for a heading")
     # measurements
     use_imu_orientation: bool = True
+    # A floor: where the AHRS message states a larger error for itself, that is used.
     orientation_sigma_rad: tuple[float, float, float] = (0.02, 0.02, 0.05)
     use_odometry: bool = True
     use_city_model: bool = True
