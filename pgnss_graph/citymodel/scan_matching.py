@@ -47,11 +47,10 @@ class MatchSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
     spacing_m: float = 0.75
     max_wall_height_m: float = 25.0
-    # Off by default: a map's ground (bases from a terrain model, or none at all as in OSM) is
-    # rarely within the scan's own noise, and ground points outnumber wall points, so ICP fits
-    # the map's ground error (hilly short drive: fusion_fixed_lag 1.21 m with it, 0.40 m without;
-    # its GNSS alone 0.65 m). The match then leaves height, roll and pitch to the other sensors.
-    ground: bool = False
+    # On a hilly drive whose map carries the terrain with 0.5 m of error (physics: current) the
+    # ground misleads ICP, whose points it outnumbers: short drive fusion_fixed_lag 1.21 m with
+    # it, 0.40 m without (GNSS alone 0.65 m). The wave-1 (flat) default keeps it for now.
+    ground: bool = True
     ground_spacing_m: float = 1.5
     radius_m: float = 50.0
     scan_voxel_m: float = 0.8

@@ -245,7 +245,7 @@ class ShortestPathSignals:
                       mp_amp * np.minimum(r, cfg.multipath_max_m) * np.cos(2 * np.pi * r / self.lam), 0.0)
         z = np.zeros(n_sat)
         return EpochSignals(state, cn0, excess, mp, z, np.zeros(n_sat, bool), blocked, cn0,
-                            (vis & ~blocked).astype(int) + (vis & has_refl))
+                            (vis & ~blocked).astype(int) + (vis & has_refl) + (state == NLOS_DIFFUSE))
 
 
 class ReceivedPowerSignals:

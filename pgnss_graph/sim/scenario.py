@@ -89,8 +89,8 @@ class City(_Model):
     band_probability: float = Field(0.7, ge=0, le=1)
     band_max_height_m: float = Field(30.0, gt=0)
     ground_roughness_m: float = Field(0.03, ge=0, description="std of road-surface bumps")
-    terrain_max_grade: float = Field(0.08, ge=0, le=0.3, description="steepest slope of the terrain "
-                                     "(rise over run; 0: flat, as in wave 1)")
+    terrain_max_grade: float = Field(0.0, ge=0, le=0.3, description="steepest slope of the terrain "
+                                     "(rise over run; 0: flat, as in wave 1; physics: current sets 0.08)")
     terrain_wavelength_m: tuple[float, float] = (500.0, 1500.0)
     ground_grid_m: float = Field(1.0, gt=0)
     trees_per_100m: float = Field(2.0, ge=0)
@@ -215,7 +215,7 @@ class Gnss(_Model):
     tropo_scale_error_sigma: float = Field(0.03, ge=0)
     sisre_sigma_m: float = Field(0.6, ge=0)
     max_reflection_distance_m: float = Field(150.0, gt=0)
-    signal_model: SignalModel = SignalModel.RECEIVED_POWER
+    signal_model: SignalModel = SignalModel.SHORTEST_PATH  # physics: current sets received_power
     max_double_reflection_distance_m: float = Field(80.0, ge=0, description="walls considered for "
                                                     "two bounces (0: none)")
     facade_materials: tuple[float, float, float] = Field(
@@ -283,7 +283,7 @@ class Ahrs(_Model):
     correlated over ``mag_correlation_m`` of the drive, ``d`` the distance to the nearest wall.
     """
 
-    heading: AhrsHeading = AhrsHeading.GYRO_MAG
+    heading: AhrsHeading = AhrsHeading.NEAR_TRUTH  # physics: current sets gyro_mag
     tilt_time_constant_s: float = Field(10.0, gt=0, description="pull toward the gravity direction")
     heading_time_constant_s: float = Field(10.0, gt=0, description="pull toward the magnetometer")
     mag_near_wall_deg: float = Field(8.0, ge=0, description="disturbance amplitude at a wall")
@@ -305,21 +305,24 @@ class Imu(_Model):
 class Physics(str, Enum):
     """Option sets of the simulator's physics.
 
-    ``current``: received power (``gnss.signal_model: received_power``), a hilly terrain
-    (``city.terrain_max_grade`` 0.08) and a realistic AHRS. ``wave1``: today's numbers of the
-    wave-1 simulator, kept for comparison: flat ground, shortest-path reflections, the near-true
-    AHRS (``imu.ahrs.heading: near_truth``). A preset fills in only the keys the file leaves out.
+    ``current`` (issue 14): received power (``gnss.signal_model: received_power``), a hilly
+    terrain (``city.terrain_max_grade`` 0.08) and an AHRS run on the IMU's own samples
+    (``imu.ahrs.heading: gyro_mag``). ``wave1``: the wave-1 simulator byte for byte: flat ground,
+    shortest-path reflections, the near-true AHRS. A preset fills in only the keys the file leaves
+    out. The default is still ``wave1``: on ``current`` the fusion and the UKF lose accuracy
+    (README, "Simulator physics") and the estimators are adapted first.
     """
 
     CURRENT = "current"
     WAVE1 = "wave1"
 
 
-# What ``physics: wave1`` sets (section -> key -> value), unless the file sets the key itself.
-WAVE1_PHYSICS: dict[str, dict[str, object]] = {
-    "gnss": {"signal_model": "shortest_path"},
-    "city": {"terrain_max_grade": 0.0},
-    "imu": {"ahrs": {"heading": "near_truth"}},
+# What each preset sets (section -> key -> value), unless the file sets the key itself.
+PHYSICS_PRESETS: dict[str, dict[str, dict[str, object]]] = {
+    "wave1": {"gnss": {"signal_model": "shortest_path"}, "city": {"terrain_max_grade": 0.0},
+              "imu": {"ahrs": {"heading": "near_truth"}}},
+    "current": {"gnss": {"signal_model": "received_power"}, "city": {"terrain_max_grade": 0.08},
+                "imu": {"ahrs": {"heading": "gyro_mag"}}},
 }
 
 
@@ -328,7 +331,7 @@ class Scenario(_Model):
 
     name: str = "urban_canyon"
     seed: int = 7
-    physics: Physics = Physics.CURRENT
+    physics: Physics = Physics.WAVE1
     origin: Origin = Origin()
     city: City = City()
     map_errors: MapErrors = MapErrors()
@@ -342,18 +345,22 @@ class Scenario(_Model):
     @model_validator(mode="before")
     @classmethod
     def _physics_preset(cls, data):
-        if isinstance(data, dict) and str(data.get("physics", "current")) in ("wave1", "Physics.WAVE1"):
+        if isinstance(data, dict):
+            name = data.get("physics", Physics.WAVE1)
+            name = name.value if isinstance(name, Physics) else str(name)
+            if name not in PHYSICS_PRESETS:
+                return data  # the field's own validation names the bad value
             data = dict(data)
-            for section, keys in WAVE1_PHYSICS.items():
+            for section, keys in PHYSICS_PRESETS[name].items():
                 sec = data.get(section)
-                if isinstance(sec, BaseModel):  # built in Python: only the fields left unset
-                    sec = sec.model_dump(include=sec.model_fields_set)
+                if isinstance(sec, BaseModel):
+                    continue  # a section built in Python is taken as it is (presets are for files)
                 sec = dict(sec) if isinstance(sec, dict) else {}
                 for k, v in keys.items():
                     if isinstance(v, dict):
                         sub = sec.get(k)
                         if isinstance(sub, BaseModel):
-                            sub = sub.model_dump(include=sub.model_fields_set)
+                            continue
                         sub = dict(sub) if isinstance(sub, dict) else {}
                         for kk, vv in v.items():
                             sub.setdefault(kk, vv)

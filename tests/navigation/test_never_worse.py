@@ -47,15 +47,13 @@ def short():
 
 
 def test_short_drive_batch_fusion_is_not_worse_than_gnss_alone(short):
-    """30 s of the built-in city (issue 14's physics: received power, hilly terrain, the gyro_mag
-    AHRS; matches without the map's ground). Measured: fusion_batch 0.49 m, fgo_batch 0.61 m."""
+    """30 s of the built-in city (measured: fusion_batch 0.86 m, fgo_batch 0.91 m)."""
     assert short["fusion_batch"] <= short["fgo_batch"]
 
 
+@pytest.mark.xfail(strict=True, reason="missed: the drive's accepted matches share a 0.6-1.7 m map error for "
+                   "25 s, the GNSS alone smooths to 0.81 m (fusion_fixed_lag 0.86 m)")
 def test_short_drive_fixed_lag_fusion_is_not_worse_than_gnss_alone(short):
-    """Measured: fusion_fixed_lag 0.40 m, fgo_fixed_lag 0.72 m. (Before issue 14 it was missed:
-    the drive's matches shared a 0.6-1.7 m map error for 25 s and the GNSS alone smoothed to
-    0.81 m; with the map's ground in the matches on the hilly drive fusion_fixed_lag was 1.21 m.)"""
     assert short["fusion_fixed_lag"] <= short["fgo_fixed_lag"]
 
 

@@ -19,8 +19,17 @@ def tiny_scenario(**over):
     return sc
 
 
-@pytest.fixture(scope="session")
-def tiny_dataset(tmp_path_factory):
-    out = tmp_path_factory.mktemp("sim") / "tiny"
-    summary = simulate(tiny_scenario(), out)
+@pytest.fixture(scope="session", params=["wave1", "current"])
+def tiny_dataset(request, tmp_path_factory):
+    """The tiny drive with each physics option set (the default, wave1, and issue 14's)."""
+    out = tmp_path_factory.mktemp("sim") / f"tiny_{request.param}"
+    sc = tiny_scenario()
+    if request.param == "current":
+        sc = type(sc).model_validate({**sc.model_dump(exclude={"physics", "gnss", "city", "imu"}),
+                                      "physics": "current",
+                                      "gnss": sc.gnss.model_dump(exclude={"signal_model"}),
+                                      "city": sc.city.model_dump(exclude={"terrain_max_grade"}),
+                                      "imu": {**sc.imu.model_dump(exclude={"ahrs"})}})
+        assert sc.gnss.signal_model == "received_power" and sc.city.terrain_max_grade > 0
+    summary = simulate(sc, out)
     return out, summary

@@ -24,17 +24,22 @@ def test_preset_fills_only_what_the_file_leaves_out(tmp_path):
     p.write_text("physics: wave1\ncity: {terrain_max_grade: 0.05}\n")
     sc = load_scenario(p)
     assert sc.city.terrain_max_grade == 0.05 and sc.gnss.signal_model == SignalModel.SHORTEST_PATH
-    assert load_scenario("urban_canyon").gnss.signal_model == SignalModel.RECEIVED_POWER
+    cur = load_scenario("urban_canyon_current")
+    assert cur.gnss.signal_model == SignalModel.RECEIVED_POWER and cur.city.terrain_max_grade == 0.08
+    assert cur.imu.ahrs.heading == "gyro_mag"
+    # Until the estimators hold on issue 14's physics the default stays the wave-1 simulator.
+    default = load_scenario("urban_canyon")
+    assert default.physics == Physics.WAVE1 and default.gnss.signal_model == SignalModel.SHORTEST_PATH
 
 
-@pytest.mark.parametrize("via", ["fields", "preset"])
+@pytest.mark.parametrize("via", ["fields", "preset", "default"])
 def test_wave1_reproduces_the_wave1_simulator(tmp_path, via):
     sc = tiny_scenario()
     if via == "fields":
         sc.gnss.signal_model = "shortest_path"
         sc.city.terrain_max_grade = 0.0
         sc.imu.ahrs.heading = "near_truth"
-    else:
+    elif via == "preset":
         imu = sc.imu.model_dump()
         imu["ahrs"].pop("heading")
         sc = type(sc).model_validate({**sc.model_dump(exclude={"gnss", "city", "imu"}), "physics": "wave1",
