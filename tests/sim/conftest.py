@@ -19,17 +19,26 @@ def tiny_scenario(**over):
     return sc
 
 
+def with_physics(sc, physics: str, keep: tuple[str, ...] = ()):
+    """``sc`` rebuilt as a file naming ``physics`` would be: the preset fills in its keys
+    (signal model, terrain grade, AHRS heading) except those in ``keep``."""
+    data = sc.model_dump(exclude={"physics"})
+    preset_keys = {"gnss": "signal_model", "city": "terrain_max_grade"}
+    for section, key in preset_keys.items():
+        if key not in keep:
+            data[section].pop(key)
+    if "heading" not in keep:
+        data["imu"]["ahrs"].pop("heading")
+    return type(sc).model_validate({**data, "physics": physics})
+
+
 @pytest.fixture(scope="session", params=["wave1", "current"])
 def tiny_dataset(request, tmp_path_factory):
     """The tiny drive with each physics option set (the default, wave1, and issue 14's)."""
     out = tmp_path_factory.mktemp("sim") / f"tiny_{request.param}"
     sc = tiny_scenario()
     if request.param == "current":
-        sc = type(sc).model_validate({**sc.model_dump(exclude={"physics", "gnss", "city", "imu"}),
-                                      "physics": "current",
-                                      "gnss": sc.gnss.model_dump(exclude={"signal_model"}),
-                                      "city": sc.city.model_dump(exclude={"terrain_max_grade"}),
-                                      "imu": {**sc.imu.model_dump(exclude={"ahrs"})}})
+        sc = with_physics(sc, "current")
         assert sc.gnss.signal_model == "received_power" and sc.city.terrain_max_grade > 0
     summary = simulate(sc, out)
     return out, summary

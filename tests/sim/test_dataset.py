@@ -12,7 +12,7 @@ from pgnss_graph.evaluation.trajectory_io import read_trajectory
 from pgnss_graph.gnss.rinex import read_nav, read_obs
 from pgnss_graph.sim.simulate import OUTPUT_FILES, simulate
 from tests.rtklib_tools import rtklib_postpos
-from tests.sim.conftest import tiny_scenario
+from tests.sim.conftest import tiny_scenario, with_physics
 
 
 def test_every_output_is_written(tiny_dataset):
@@ -123,8 +123,12 @@ def test_map_differs_from_the_true_world(tiny_dataset):
     assert ring[0] == ring[-1] and 100 < ring[0][0] < 120 and 20 < ring[0][1] < 25  # lon, lat
 
 
-def test_same_seed_same_files(tmp_path):
+@pytest.mark.parametrize("physics", ["wave1", "current"])
+def test_same_seed_same_files(tmp_path, physics):
     sc = tiny_scenario(duration_s=3.0, columns=128)
+    if physics == "current":
+        sc = with_physics(sc, "current")
+        assert sc.gnss.signal_model == "received_power"
     a, b = tmp_path / "a", tmp_path / "b"
     simulate(sc, a)
     simulate(sc, b)

@@ -8,7 +8,7 @@ import pytest
 
 from pgnss_graph.sim.scenario import Physics, SignalModel, load_scenario
 from pgnss_graph.sim.simulate import simulate
-from tests.sim.conftest import tiny_scenario
+from tests.sim.conftest import tiny_scenario, with_physics
 
 WAVE1_SHA256_16 = {"rover.obs": "945c3441ecab9d6c", "base.obs": "a11352bd77c70797",
                    "nav.rnx": "a4e2f942a1f7588f", "truth.csv": "27a37298285d7623",
@@ -35,16 +35,13 @@ def test_preset_fills_only_what_the_file_leaves_out(tmp_path):
 @pytest.mark.parametrize("via", ["fields", "preset", "default"])
 def test_wave1_reproduces_the_wave1_simulator(tmp_path, via):
     sc = tiny_scenario()
-    if via == "fields":
+    if via == "fields":  # from issue 14's physics, the three keys alone bring wave 1 back
+        sc = with_physics(sc, "current")
         sc.gnss.signal_model = "shortest_path"
         sc.city.terrain_max_grade = 0.0
         sc.imu.ahrs.heading = "near_truth"
     elif via == "preset":
-        imu = sc.imu.model_dump()
-        imu["ahrs"].pop("heading")
-        sc = type(sc).model_validate({**sc.model_dump(exclude={"gnss", "city", "imu"}), "physics": "wave1",
-                                      "gnss": sc.gnss.model_dump(exclude={"signal_model"}),
-                                      "city": sc.city.model_dump(exclude={"terrain_max_grade"}), "imu": imu})
+        sc = with_physics(sc, "wave1")
     out = tmp_path / "ds"
     simulate(sc, out)
     got = {f: hashlib.sha256((out / f).read_bytes()).hexdigest()[:16] for f in WAVE1_SHA256_16}
