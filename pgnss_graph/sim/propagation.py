@@ -239,7 +239,11 @@ class FacadeReflector:
         return Paths(si, np.full(si.size, int(PathKind.REFLECTED)), exc, amp, path_key(PathKind.REFLECTED, w))
 
     def _double(self, a, s, lam_m, free, g_r, g_l) -> Paths:
-        """Satellite -> wall j (first bounce) -> wall i (last bounce) -> antenna."""
+        """Satellite -> wall j (first bounce) -> wall i (last bounce) -> antenna.
+
+        Both walls are taken among those facing the antenna (``_near``): facing facades across a
+        street, the common case; a first bounce on a wall the antenna sees from behind (around a
+        corner) is left out."""
         wi = self._near(a, self.max_double_m)
         if wi.size < 2 or len(s) == 0:
             return Paths.concat([])
