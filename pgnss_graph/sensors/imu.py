@@ -168,10 +168,9 @@ class ImuStream:
             return R
         return None if yaw_from is None else with_yaw_of(R, np.asarray(yaw_from, float))
 
-    def orientation_sample(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True
-                           ) -> tuple[np.ndarray, bool] | None:
-        """(R (3, 3), yaw_known) of the sample :meth:`orientation_at` picks, None as there; with
-        ``yaw_known`` False only R's roll and pitch are the AHRS's measurement."""
+    def _orientation_index(self, t_s: float, max_gap_s: float, causal: bool) -> int | None:
+        """Index of the sample :meth:`orientation_at` uses (the nearest, or the latest at or
+        before ``t_s`` when causal, within ``max_gap_s`` and with an orientation), else None."""
         if self.R_w_body is None or len(self) == 0:
             return None
         j = int(np.searchsorted(self.t_s, t_s, "right"))
@@ -182,16 +181,23 @@ class ImuStream:
         i = min(cands, key=lambda i: abs(self.t_s[i] - t_s))
         if abs(self.t_s[i] - t_s) > max_gap_s or not np.isfinite(self.R_w_body[i]).all():
             return None
+        return i
+
+    def orientation_sample(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True
+                           ) -> tuple[np.ndarray, bool] | None:
+        """(R (3, 3), yaw_known) of the sample :meth:`orientation_at` picks, None as there; with
+        ``yaw_known`` False only R's roll and pitch are the AHRS's measurement."""
+        i = self._orientation_index(t_s, max_gap_s, causal)
+        if i is None:
+            return None
         return self.R_w_body[i], bool(self.yaw_known is None or self.yaw_known[i])
 
     def stated_sigma_rad(self, t_s: float, max_gap_s: float = 0.05, causal: bool = True) -> np.ndarray | None:
         """(3,) roll, pitch, yaw standard deviations the sample :meth:`orientation_sample` picks
         states for itself (NaN where it states none), None without such a sample."""
-        if self.orientation_var_rad2 is None or self.orientation_sample(t_s, max_gap_s, causal) is None:
+        i = self._orientation_index(t_s, max_gap_s, causal)
+        if self.orientation_var_rad2 is None or i is None:
             return None
-        j = int(np.searchsorted(self.t_s, t_s, "right"))
-        cands = [i for i in ([j - 1] if causal else (j - 1, j)) if 0 <= i < len(self)]
-        i = min(cands, key=lambda i: abs(self.t_s[i] - t_s))
         v = self.orientation_var_rad2[i]
         return np.sqrt(np.where(np.isfinite(v) & (v >= 0), v, np.nan))
 
