@@ -2,7 +2,7 @@
 
 Per epoch and satellite (plane-wave geometry from the antenna), by ``gnss.signal_model``:
 
-* ``received_power`` (default): every path that reaches the antenna, with its power
+* ``received_power`` (``physics: current``): every path that reaches the antenna, with its power
   (``propagation``: the line of sight with roof-edge diffraction; single and double specular
   facade reflections with Fresnel coefficients of the wall's material for a right-hand circular
   wave and the antenna's gain for each hand; diffuse scattering, a persistent share of blocked
@@ -11,7 +11,7 @@ Per epoch and satellite (plane-wave geometry from the antenna), by ``gnss.signal
   bend its code delay and carrier; C/N0 is the composite's; a signal below the tracking threshold
   is lost and re-acquired only after a while above the acquisition level). Tree crowns attenuate
   the direct path (C/N0 - ``foliage_loss_db``).
-* ``shortest_path`` (wave 1, for comparison): a blocked signal arrives by its shortest valid
+* ``shortest_path`` (wave 1, today's default): a blocked signal arrives by its shortest valid
   single reflection (C/N0 minus a drawn loss), else a share by a diffuse path; LOS signals with a
   valid reflection get code multipath from a fixed envelope.
 

@@ -177,10 +177,10 @@ class ClockModel(_Model):
 class SignalModel(str, Enum):
     """How the simulator decides what a receiver tracks.
 
-    ``received_power`` (default): every path (line of sight with roof-edge diffraction, single and
+    ``received_power`` (``physics: current``): every path (line of sight with roof-edge diffraction, single and
     double facade reflections with Fresnel power, diffuse scattering) with its power; a DLL model
     locks on the strongest and sums what lies within a chip (``sim/propagation.py``,
-    ``sim/tracking.py``). ``shortest_path``: the wave-1 rule, kept for comparison: a blocked
+    ``sim/tracking.py``). ``shortest_path`` (the default, ``physics: wave1``): the wave-1 rule: a blocked
     signal arrives by its shortest valid single reflection, C/N0 minus a drawn loss.
     """
 
