@@ -82,4 +82,7 @@ def test_no_heading_is_read_and_never_used(no_heading):
     for a, b in ((tr_g, gnss_b.trajectory()), (tr_f, fusion_b.trajectory()),
                  (tr_fs, fusion_b.trajectory(smoothed=True)), (tr_u, ukf_b.trajectory())):
         assert np.array_equal(a.available, b.available)
-        assert np.allclose(a.pos_ecef_m[a.available], b.pos_ecef_m[b.available], rtol=0.0, atol=1e-6)
+        # 1 cm: Open3D's ICP of the same scan from the same guess differs by millimetres between
+        # calls (README, issue 18), which failed 1e-6 in one of four full runs; a yaw the
+        # navigators did use moves the estimates by 7-17 cm.
+        assert np.allclose(a.pos_ecef_m[a.available], b.pos_ecef_m[b.available], rtol=0.0, atol=0.01)
