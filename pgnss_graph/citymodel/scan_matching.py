@@ -9,10 +9,12 @@ Open3D's point-to-plane ICP with a Tukey kernel (cars, trees and people are not 
 coarse to fine, and the result is gated (Shetty & Gao, Fig. 5 shows ICP sliding along
 featureless walls and falling into local minima):
 
-- fitness (share of scan points with a model point within the final correspondence distance;
-  ground points count, and they match at any horizontal offset, so in a scene that is mostly
-  ground a wrong local minimum can pass the default 0.35, which is set for OSM-grade maps and
-  cluttered streets -- an exact map supports a much higher threshold),
+- fitness (share of scan points with a model point within the final correspondence distance,
+  0.35 for OSM-grade maps and cluttered streets -- an exact map supports a much higher
+  threshold),
+- wall fitness (the same share counting wall samples only, ``min_wall_fitness``): ground points
+  match at any horizontal offset, so on their own they can carry a wrong local minimum past the
+  fitness gate; a search for the start ranks its candidates by wall fitness for the same reason,
 - inlier RMSE (relative to the final correspondence distance: a uniform spread of residuals
   within it gives 0.58),
 - jump: the distance between the guess and the match (horizontal: the guess's height is first
@@ -64,6 +66,11 @@ class MatchSettings(BaseModel):
     relative_change: float = 1e-4
     tukey_k_m: float = 0.5
     min_fitness: float = 0.35
+    # the share of the scan on modelled walls: the ground fits at any horizontal offset, so on a
+    # hilly map a wrong minimum passed min_fitness on ground alone (fitness 0.36-0.38, 15-29 m
+    # off). 0.25 keeps 97 % of the correct matches (error < 2 m) of the calibration canyon
+    # (physics: current; 2.5 % quantile 0.25).
+    min_wall_fitness: float = 0.25
     max_rmse_ratio: float = 0.65  # inlier RMSE / final correspondence distance
     max_jump_m: float = 8.0
     feature_inlier_m: float = 0.4
@@ -86,6 +93,8 @@ class ModelMatch:
     reason : why not ('' when ok)
     T_map_lidar : (4, 4) matched LiDAR pose in the map frame
     fitness, rmse_m, jump_m : ICP quality and distance from the guess
+    wall_fitness : share of the scan's points within the final correspondence distance of a
+        modelled wall (the ground left out: it fits at any horizontal offset)
     info_map : (3, 3) feature information (before calibration) of the matched features, map frame
     n_features : features with a model correspondence
     """
@@ -96,6 +105,7 @@ class ModelMatch:
     fitness: float = 0.0
     rmse_m: float = float("inf")
     jump_m: float = float("inf")
+    wall_fitness: float = 0.0
     info_map: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
     n_features: int = 0
 
@@ -106,6 +116,8 @@ class ModelCloud:
     def __init__(self, footprints: list[Footprint], s: MatchSettings | None = None) -> None:
         self.s = s or MatchSettings()
         pts, nrm = _sample_walls(footprints, self.s.spacing_m, self.s.max_wall_height_m)
+        self.n_wall = len(pts)
+        self._wall_tree = cKDTree(pts) if len(pts) else None
         if self.s.ground and footprints:
             gp, gn = _sample_ground(footprints, self.s.ground_spacing_m, pad_m=self.s.radius_m)
             pts = np.vstack([pts, gp])
@@ -117,6 +129,13 @@ class ModelCloud:
 
     def __len__(self) -> int:
         return int(len(self.points))
+
+    def wall_share(self, pts_map_m: np.ndarray, dist_m: float) -> float:
+        """Share of the points (n, 3), map frame, within ``dist_m`` of a wall sample."""
+        if self._wall_tree is None or len(pts_map_m) == 0:
+            return 0.0
+        d, _ = self._wall_tree.query(pts_map_m, k=1, distance_upper_bound=dist_m)
+        return float(np.mean(np.isfinite(d)))
 
     def near(self, xy: np.ndarray, radius_m: float) -> np.ndarray:
         if self._tree is None:
@@ -213,11 +232,15 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
         T = np.asarray(res.transformation)
     fitness, rmse = float(res.fitness), float(res.inlier_rmse)
     jump = float(np.linalg.norm(T[:2, 3] - T0[:2, 3]))
-    out = ModelMatch(True, "", T, fitness, rmse, jump)
+    final_m = (levels or s.max_correspondence_m)[-1]
+    wall = model.wall_share(np.asarray(src.points) @ T[:3, :3].T + T[:3, 3], final_m) if np.isfinite(T).all() else 0.0
+    out = ModelMatch(True, "", T, fitness, rmse, jump, wall)
     if not np.isfinite(T).all():
         out.ok, out.reason = False, "ICP returned a non-finite pose"
     elif fitness < s.min_fitness:
         out.ok, out.reason = False, f"fitness {fitness:.2f} < {s.min_fitness}"
+    elif wall < s.min_wall_fitness:
+        out.ok, out.reason = False, f"wall fitness {wall:.2f} < {s.min_wall_fitness}"
     elif rmse > s.max_rmse_ratio * (levels or s.max_correspondence_m)[-1]:
         out.ok, out.reason = False, (f"inlier RMSE {rmse:.2f} m > {s.max_rmse_ratio} x the "
                                      f"{(levels or s.max_correspondence_m)[-1]} m correspondence distance")

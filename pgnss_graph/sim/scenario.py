@@ -89,8 +89,8 @@ class City(_Model):
     band_probability: float = Field(0.7, ge=0, le=1)
     band_max_height_m: float = Field(30.0, gt=0)
     ground_roughness_m: float = Field(0.03, ge=0, description="std of road-surface bumps")
-    terrain_max_grade: float = Field(0.0, ge=0, le=0.3, description="steepest slope of the terrain "
-                                     "(rise over run; 0: flat, as in wave 1; physics: current sets 0.08)")
+    terrain_max_grade: float = Field(0.08, ge=0, le=0.3, description="steepest slope of the terrain "
+                                     "(rise over run; 0: flat, as physics: wave1 sets)")
     terrain_wavelength_m: tuple[float, float] = (500.0, 1500.0)
     ground_grid_m: float = Field(1.0, gt=0)
     trees_per_100m: float = Field(2.0, ge=0)
@@ -177,10 +177,11 @@ class ClockModel(_Model):
 class SignalModel(str, Enum):
     """How the simulator decides what a receiver tracks.
 
-    ``received_power`` (``physics: current``): every path (line of sight with roof-edge diffraction, single and
-    double facade reflections with Fresnel power, diffuse scattering) with its power; a DLL model
+    ``received_power`` (the default, ``physics: current``): every path (line of sight with
+    roof-edge diffraction, single and double facade reflections with Fresnel power, diffuse
+    scattering) with its power; a DLL model
     locks on the strongest and sums what lies within a chip (``sim/propagation.py``,
-    ``sim/tracking.py``). ``shortest_path`` (the default, ``physics: wave1``): the wave-1 rule: a blocked
+    ``sim/tracking.py``). ``shortest_path`` (``physics: wave1``): the wave-1 rule: a blocked
     signal arrives by its shortest valid single reflection, C/N0 minus a drawn loss.
     """
 
@@ -215,7 +216,7 @@ class Gnss(_Model):
     tropo_scale_error_sigma: float = Field(0.03, ge=0)
     sisre_sigma_m: float = Field(0.6, ge=0)
     max_reflection_distance_m: float = Field(150.0, gt=0)
-    signal_model: SignalModel = SignalModel.SHORTEST_PATH  # physics: current sets received_power
+    signal_model: SignalModel = SignalModel.RECEIVED_POWER  # physics: wave1 sets shortest_path
     max_double_reflection_distance_m: float = Field(80.0, ge=0, description="walls considered for "
                                                     "two bounces (0: none)")
     facade_materials: tuple[float, float, float] = Field(
@@ -283,7 +284,7 @@ class Ahrs(_Model):
     correlated over ``mag_correlation_m`` of the drive, ``d`` the distance to the nearest wall.
     """
 
-    heading: AhrsHeading = AhrsHeading.NEAR_TRUTH  # physics: current sets gyro_mag
+    heading: AhrsHeading = AhrsHeading.GYRO_MAG  # physics: wave1 sets near_truth
     tilt_time_constant_s: float = Field(10.0, gt=0, description="pull toward the gravity direction")
     heading_time_constant_s: float = Field(10.0, gt=0, description="pull toward the magnetometer")
     mag_near_wall_deg: float = Field(8.0, ge=0, description="disturbance amplitude at a wall")
@@ -309,8 +310,7 @@ class Physics(str, Enum):
     terrain (``city.terrain_max_grade`` 0.08) and an AHRS run on the IMU's own samples
     (``imu.ahrs.heading: gyro_mag``). ``wave1``: the wave-1 simulator byte for byte: flat ground,
     shortest-path reflections, the near-true AHRS. A preset fills in only the keys the file leaves
-    out. The default is still ``wave1``: on ``current`` the fusion and the UKF lose accuracy
-    (README, "Simulator physics") and the estimators are adapted first.
+    out. The default is ``current``; ``wave1`` is kept for comparison (README, "Simulator physics").
     """
 
     CURRENT = "current"
@@ -331,7 +331,7 @@ class Scenario(_Model):
 
     name: str = "urban_canyon"
     seed: int = 7
-    physics: Physics = Physics.WAVE1
+    physics: Physics = Physics.CURRENT
     origin: Origin = Origin()
     city: City = City()
     map_errors: MapErrors = MapErrors()
@@ -346,7 +346,7 @@ class Scenario(_Model):
     @classmethod
     def _physics_preset(cls, data):
         if isinstance(data, dict):
-            name = data.get("physics", Physics.WAVE1)
+            name = data.get("physics", Physics.CURRENT)
             name = name.value if isinstance(name, Physics) else str(name)
             if name not in PHYSICS_PRESETS:
                 return data  # the field's own validation names the bad value

@@ -67,8 +67,11 @@ def test_no_heading_is_read_and_never_used(no_heading):
     assert imu.orientation_at(float(imu.t_s[10])) is None
     gnss, fusion, ukf = _runs(ds)
     tr_g, tr_f, tr_fs, tr_u = gnss.trajectory(), fusion.trajectory(), fusion.trajectory(smoothed=True), ukf.trajectory()
-    assert tr_f.available.all() and tr_u.available.sum() >= 0.5 * len(tr_u)
-    assert pg.evaluate(tr_g, ds.truth).h_mean_m < 5.0
+    # the UKF starts from fixes consistent with their own pseudoranges: on this hilly 20 s drive
+    # the first 11 of 21 are not
+    assert tr_f.available.all() and tr_u.available.sum() >= 0.4 * len(tr_u)
+    # zero-delay GNSS over 20 s that start standing: 6.2 m with the hilly physics (issue 14)
+    assert pg.evaluate(tr_g, ds.truth).h_mean_m < 8.0
     # 20 s is the UKF's start-up (from 20 m) more than anything: 9.8 m with every AHRS mode
     # (gyro_mag 9.8, near_truth 9.8, none 9.7 m); on the 30 s drive 1.11 / 1.05 / 1.26 m
     assert pg.evaluate(tr_fs, ds.truth).h_mean_m < 2.0 and pg.evaluate(tr_u, ds.truth).h_mean_m < 15.0

@@ -1,6 +1,7 @@
 """The odometry gate (issue 18): the chi-square decision itself, and an injected 5 m odometry jump
 on the short simulated drive, rejected by the factor-graph navigator and by the UKF, with the
-graph's trajectory staying within the GNSS-only error there (and leaving it without the gate)."""
+graph's trajectory staying near the fusion without the jump and within the GNSS-only error or
+its own (and leaving both without the gate)."""
 
 from __future__ import annotations
 
@@ -121,7 +122,9 @@ def test_graph_rejects_an_injected_odometry_jump(short, gnss_only):
     e_clean = _around_jump(_errors(clean.trajectory(), short.truth), t)
     print("after the jump: gated", np.round(e_gated, 2), "no gate", np.round(e_open, 2), "GNSS only",
           np.round(e_gnss, 2), "no jump", np.round(e_clean, 2))
-    assert e_gated.max() <= e_gnss.max()  # within the GNSS-only error there
+    # within the worse of the GNSS-only error and the fusion's own without the jump: on this
+    # hilly drive the matches carry a 1.1 m map error the GNSS alone does not have (0.5-0.8 m)
+    assert e_gated.max() <= max(e_gnss.max(), e_clean.max())
     assert np.all(e_gated <= e_clean + 0.5)  # ... and near the fusion without a jump
     assert e_open.max() > max(2.0, e_gnss.max())  # without the gate it does not hold
 

@@ -34,11 +34,11 @@ def with_physics(sc, physics: str, keep: tuple[str, ...] = ()):
 
 @pytest.fixture(scope="session", params=["wave1", "current"])
 def tiny_dataset(request, tmp_path_factory):
-    """The tiny drive with each physics option set (the default, wave1, and issue 14's)."""
+    """The tiny drive with each physics option set (issue 14's, the default, and wave 1's)."""
     out = tmp_path_factory.mktemp("sim") / f"tiny_{request.param}"
     sc = tiny_scenario()
+    sc = with_physics(sc, request.param)
     if request.param == "current":
-        sc = with_physics(sc, "current")
         assert sc.gnss.signal_model == "received_power" and sc.city.terrain_max_grade > 0
     summary = simulate(sc, out)
     return out, summary

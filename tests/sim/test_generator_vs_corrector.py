@@ -24,7 +24,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_tracked_paths_are_not_the_corrections_shortest_reflection():
-    ds = pg.load_dataset(pg.config_path("run_urban_canyon_current.yaml"))
+    ds = pg.load_dataset(pg.config_path("run_urban_canyon.yaml"))
     d = ds.data.sim_dir
     sc = load_scenario(d / "scenario.yaml")
     frame = ds.frame

@@ -24,15 +24,14 @@ def test_preset_fills_only_what_the_file_leaves_out(tmp_path):
     p.write_text("physics: wave1\ncity: {terrain_max_grade: 0.05}\n")
     sc = load_scenario(p)
     assert sc.city.terrain_max_grade == 0.05 and sc.gnss.signal_model == SignalModel.SHORTEST_PATH
-    cur = load_scenario("urban_canyon_current")
+    # issue 14's physics is the default: a file that names none gets it
+    cur = load_scenario("urban_canyon")
+    assert cur.physics == Physics.CURRENT
     assert cur.gnss.signal_model == SignalModel.RECEIVED_POWER and cur.city.terrain_max_grade == 0.08
     assert cur.imu.ahrs.heading == "gyro_mag"
-    # Until the estimators hold on issue 14's physics the default stays the wave-1 simulator.
-    default = load_scenario("urban_canyon")
-    assert default.physics == Physics.WAVE1 and default.gnss.signal_model == SignalModel.SHORTEST_PATH
 
 
-@pytest.mark.parametrize("via", ["fields", "preset", "default"])
+@pytest.mark.parametrize("via", ["fields", "preset"])
 def test_wave1_reproduces_the_wave1_simulator(tmp_path, via):
     sc = tiny_scenario()
     if via == "fields":  # from issue 14's physics, the three keys alone bring wave 1 back
