@@ -31,9 +31,11 @@ def test_tracked_paths_are_not_the_corrections_shortest_reflection():
     world = true_world(sc)
     scene = RayScene(world.solid)
     truth = list(csv.DictReader(open(d / "truth.csv")))
-    rows = [r for r in csv.DictReader(open(d / "satellites.csv")) if r["state"] != "los"]
-    tow0 = min(float(r["tow_s"]) for r in csv.DictReader(open(d / "satellites.csv")))
+    tracked = list(csv.DictReader(open(d / "satellites.csv")))
+    rows = [r for r in tracked if r["state"] != "los"]
+    tow0 = min(float(r["tow_s"]) for r in tracked)
     assert len(rows) > 200
+    assert len(rows) >= 0.2 * len(tracked)  # issue 14: at least a fifth of the tracked signals NLOS
     differ = 0
     kinds = {}
     for r in rows:
