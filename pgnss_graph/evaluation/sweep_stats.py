@@ -1,0 +1,139 @@
+"""Statistics of a seed sweep: means with Student-t confidence intervals and paired comparisons.
+
+Pure maths, no I/O: the sweep runner (``pgnss_graph.sweep``) feeds it one value per seed.
+
+A seed is one simulated city and drive, so the seeds are the independent samples: a method's
+accuracy on a scenario is the mean over seeds with a t interval (the per-seed values are means
+over hundreds of epochs, close to normal, and a handful of seeds is all a sweep affords, which
+is what the t distribution is for). Two methods run on the same seeds are compared *paired*
+(the difference per seed removes the city-to-city spread both share): the mean difference with
+its t interval, the share of seeds each wins, and the Wilcoxon signed-rank test, which assumes
+no normality of the differences.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: the metrics a sweep summarises, and whether a smaller value is better
+METRICS: dict[str, bool] = {"h_mean_m": True, "h_p95_m": True, "availability": False}
+
+#: below this many non-zero differences the two-sided Wilcoxon p cannot fall below 0.05
+#: (n = 5: the smallest exact p is 2 / 2**5 = 0.0625)
+WILCOXON_MIN_N = 6
+
+
+@dataclass(frozen=True)
+class MeanCi:
+    """Mean of ``n`` values with a two-sided Student-t confidence interval.
+
+    Attributes
+    ----------
+    n : number of finite values used
+    mean, sd : their mean and sample standard deviation (ddof 1; NaN for n < 2)
+    lo, hi : the interval's bounds (NaN for n < 2: one seed says nothing of the spread)
+    level : confidence level (0.95: 95 %)
+    """
+
+    n: int
+    mean: float
+    sd: float
+    lo: float
+    hi: float
+    level: float = 0.95
+
+    @property
+    def half_width(self) -> float:
+        return (self.hi - self.lo) / 2.0
+
+
+def mean_ci(values, level: float = 0.95) -> MeanCi:
+    """Mean and Student-t confidence interval ``mean +- t_{(1+level)/2, n-1} * sd / sqrt(n)``.
+
+    Non-finite values (a seed where the method had no fix) are left out, and ``n`` says how many
+    remain.
+    """
+    from scipy import stats
+
+    x = np.asarray(values, float)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return MeanCi(0, math.nan, math.nan, math.nan, math.nan, level)
+    m = float(x.mean())
+    if n < 2:
+        return MeanCi(1, m, math.nan, math.nan, math.nan, level)
+    sd = float(x.std(ddof=1))
+    h = float(stats.t.ppf(0.5 + level / 2.0, n - 1)) * sd / math.sqrt(n)
+    return MeanCi(n, m, sd, m - h, m + h, level)
+
+
+@dataclass(frozen=True)
+class PairedComparison:
+    """``a - b`` on the seeds both have a value for.
+
+    Attributes
+    ----------
+    n : paired seeds
+    diff : mean difference ``a - b`` with its t interval (a negative error difference: ``a`` better)
+    won, lost, tied : seeds on which ``a`` is better than, worse than, equal to ``b``
+    p_value : two-sided Wilcoxon signed-rank p (NaN when it cannot be computed: fewer than one
+        non-zero difference)
+    note : why the p value is weak or missing ('' when it is an ordinary test)
+    """
+
+    n: int
+    diff: MeanCi
+    won: int
+    lost: int
+    tied: int
+    p_value: float
+    note: str = ""
+
+    @property
+    def share_won(self) -> float:
+        """Share of the paired seeds ``a`` wins (NaN without seeds)."""
+        return self.won / self.n if self.n else math.nan
+
+
+def paired_comparison(a, b, lower_is_better: bool = True, level: float = 0.95) -> PairedComparison:
+    """Compare ``a`` and ``b`` seed by seed (arrays in the same seed order; NaN: no value).
+
+    The Wilcoxon test drops zero differences (Wilcoxon's own rule); with fewer than
+    :data:`WILCOXON_MIN_N` non-zero differences the exact p is still given but cannot reach 0.05,
+    and ``note`` says so; with none at all (every seed tied) there is nothing to test and the p
+    value is NaN.
+    """
+    from scipy import stats
+
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    if a.shape != b.shape:
+        raise ValueError(f"paired values need one value per seed each, got {a.shape} and {b.shape}")
+    ok = np.isfinite(a) & np.isfinite(b)
+    d = a[ok] - b[ok]
+    n = int(d.size)
+    better = d < 0 if lower_is_better else d > 0
+    worse = d > 0 if lower_is_better else d < 0
+    won, lost = int(better.sum()), int(worse.sum())
+    tied = n - won - lost
+    nz = int(np.count_nonzero(d))
+    if n == 0:
+        return PairedComparison(0, mean_ci(d, level), 0, 0, 0, math.nan, "no paired seeds")
+    if nz == 0:
+        return PairedComparison(n, mean_ci(d, level), won, lost, tied, math.nan,
+                                "every difference is zero: nothing to test")
+    p = float(stats.wilcoxon(d, zero_method="wilcox", alternative="two-sided").pvalue)
+    note = ""
+    if nz < WILCOXON_MIN_N:
+        note = (f"only {nz} non-zero difference(s): the two-sided p cannot fall below "
+                f"{2.0 / 2 ** nz:.3g}")
+    elif tied:
+        note = f"{tied} tied seed(s) left out of the test"
+    return PairedComparison(n, mean_ci(d, level), won, lost, tied, p, note)
+
+
+__all__ = ["METRICS", "WILCOXON_MIN_N", "MeanCi", "mean_ci", "PairedComparison", "paired_comparison"]

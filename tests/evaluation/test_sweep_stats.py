@@ -1,0 +1,97 @@
+"""Sweep statistics against independent computations: the t interval by hand, the Wilcoxon
+signed-rank p by enumerating every sign pattern."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from pgnss_graph.evaluation.sweep_stats import mean_ci, paired_comparison
+
+
+def test_mean_ci_matches_the_hand_formula_and_scipy():
+    x = [1.2, 0.9, 1.5, 1.1, 0.7, 1.3, 1.0, 1.4]
+    ci = mean_ci(x)
+    n = len(x)
+    m = sum(x) / n
+    sd = math.sqrt(sum((v - m) ** 2 for v in x) / (n - 1))
+    t975_7 = 2.3646242510102993  # Student t, 7 degrees of freedom, 97.5 % quantile (tables: 2.365)
+    assert ci.n == n and ci.mean == pytest.approx(m) and ci.sd == pytest.approx(sd)
+    assert ci.lo == pytest.approx(m - t975_7 * sd / math.sqrt(n))
+    assert ci.hi == pytest.approx(m + t975_7 * sd / math.sqrt(n))
+    lo, hi = stats.t.interval(0.95, n - 1, loc=m, scale=stats.sem(x))
+    assert (ci.lo, ci.hi) == pytest.approx((lo, hi))
+    assert ci.half_width == pytest.approx((hi - lo) / 2)
+
+
+def test_mean_ci_leaves_out_missing_seeds_and_says_nothing_of_one_seed():
+    ci = mean_ci([2.0, float("nan"), 4.0])
+    assert ci.n == 2 and ci.mean == 3.0
+    assert ci.hi - ci.lo == pytest.approx(2 * 12.706204736174698 * math.sqrt(2) / math.sqrt(2))
+    one = mean_ci([5.0])
+    assert one.n == 1 and one.mean == 5.0 and math.isnan(one.lo) and math.isnan(one.hi)
+    assert mean_ci([]).n == 0 and math.isnan(mean_ci([]).mean)
+
+
+def exact_wilcoxon_p(d) -> float:
+    """Two-sided exact signed-rank p by enumerating the 2**n sign patterns (no ties, no zeros)."""
+    d = np.asarray(d, float)
+    ranks = stats.rankdata(np.abs(d))
+    w = ranks[d > 0].sum()
+    n = d.size
+    mean = n * (n + 1) / 4
+    sums = [sum(r for r, s in zip(ranks, signs) if s) for signs in itertools.product((0, 1), repeat=n)]
+    dev = abs(w - mean)
+    return sum(abs(s - mean) >= dev - 1e-9 for s in sums) / len(sums)
+
+
+def test_wilcoxon_against_enumeration():
+    a = np.array([1.10, 0.95, 1.32, 0.88, 1.05, 0.99, 1.21, 0.91])
+    b = np.array([1.30, 1.00, 1.29, 1.12, 1.40, 1.18, 1.33, 0.90])
+    c = paired_comparison(a, b)
+    d = a - b
+    assert c.n == 8 and c.won == 6 and c.lost == 2 and c.tied == 0
+    assert c.share_won == 0.75
+    assert c.p_value == pytest.approx(exact_wilcoxon_p(d))
+    assert c.diff.mean == pytest.approx(d.mean())
+    assert c.note == ""
+
+
+def test_a_known_small_case():
+    # 6 seeds, a better on all but the smallest difference: W- = 1, exact two-sided p = 2 * 2 / 64
+    d = np.array([1.0, -2.0, -3.0, -4.0, -5.0, -6.0])
+    c = paired_comparison(d, np.zeros(6))
+    assert c.p_value == pytest.approx(4 / 64)
+    assert c.won == 5 and c.lost == 1
+
+
+def test_fewer_than_six_seeds_are_flagged_honestly():
+    c = paired_comparison([1.0, 2.0, 3.0, 4.0, 5.0], [2.0, 4.0, 6.0, 8.0, 10.0])
+    # every seed won: still the smallest two-sided p with 5 differences is 2 / 32
+    assert c.won == 5 and c.p_value == pytest.approx(2 / 32)
+    assert "cannot fall below 0.0625" in c.note
+
+
+def test_all_zero_differences_give_no_p_value():
+    c = paired_comparison([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
+    assert c.tied == 3 and c.won == 0 and math.isnan(c.p_value)
+    assert "zero" in c.note
+
+
+def test_ties_are_left_out_and_availability_wins_upwards():
+    c = paired_comparison([0.9, 0.95, 0.8, 1.0, 0.97, 0.93, 0.99], [0.8, 0.9, 0.8, 0.9, 0.9, 0.9, 0.9],
+                          lower_is_better=False)
+    assert c.won == 6 and c.tied == 1 and c.lost == 0
+    assert "tied" in c.note
+    assert c.p_value == pytest.approx(stats.wilcoxon([0.1, 0.05, 0.1, 0.07, 0.03, 0.09]).pvalue)
+
+
+def test_missing_seeds_are_not_paired():
+    c = paired_comparison([1.0, float("nan"), 2.0], [1.5, 1.0, float("nan")])
+    assert c.n == 1 and c.won == 1
+    with pytest.raises(ValueError):
+        paired_comparison([1.0], [1.0, 2.0])
