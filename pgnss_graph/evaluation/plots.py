@@ -269,3 +269,31 @@ def odometry_over_time(errors: dict[str, MatchedErrors], t_s: np.ndarray, degene
         a.grid(alpha=0.3, which="both")
     axes[0].set_title(title or "LiDAR odometry: degeneracy and consistency")
     return _save(plt, fig, path)
+
+
+def sweep_means(means: list[dict], path: str | Path, metric: str = "h_mean_m", title: str = "") -> Path:
+    """Per-trajectory mean of ``metric`` across seeds with its confidence-interval bar, one panel
+    row per (scenario, variant) (``means``: ``sweep_stats.summarise(...)['means']``)."""
+    plt = pyplot()
+    groups: dict[str, list[dict]] = {}
+    for e in means:
+        groups.setdefault(f"{e['scenario']} [{e['variant']}]", []).append(e)
+    n = max(len(groups), 1)
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.6 + 1.9 * n), squeeze=False)
+    for ax, (name, es) in zip(axes[:, 0], groups.items()):
+        es = sorted(es, key=lambda e: e["trajectory"])
+        y = np.array([e[metric]["mean"] for e in es], float)
+        lo = np.array([e[metric]["lo"] for e in es], float)
+        hi = np.array([e[metric]["hi"] for e in es], float)
+        err = np.vstack([np.where(np.isfinite(lo), y - lo, 0.0), np.where(np.isfinite(hi), hi - y, 0.0)])
+        x = np.arange(len(es))
+        ax.bar(x, y, color="0.75", edgecolor="0.3")
+        ax.errorbar(x, y, yerr=err, fmt="none", ecolor="k", capsize=4)
+        ax.set_xticks(x, [f"{e['trajectory']}\n(n={e[metric]['n']})" for e in es], fontsize=7)
+        ax.set_ylabel({"h_mean_m": "2D mean error (m)", "h_p95_m": "2D p95 error (m)",
+                       "availability": "availability"}.get(metric, metric))
+        ax.set_title(name, fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return _save(plt, fig, path)

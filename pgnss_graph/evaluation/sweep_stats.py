@@ -136,4 +136,58 @@ def paired_comparison(a, b, lower_is_better: bool = True, level: float = 0.95) -
     return PairedComparison(n, mean_ci(d, level), won, lost, tied, p, note)
 
 
-__all__ = ["METRICS", "WILCOXON_MIN_N", "MeanCi", "mean_ci", "PairedComparison", "paired_comparison"]
+
+
+def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: float = 0.95) -> dict:
+    """The sweep's statistics from its cell table.
+
+    Parameters
+    ----------
+    rows : one dict per (cell, trajectory) with ``scenario``, ``variant``, ``seed``, ``trajectory``,
+        ``status`` ('ok' counts) and the :data:`METRICS` (m; availability a share 0..1; None: none)
+    pairings : (a, b) trajectory names compared as ``a - b`` on every (scenario, variant) that has both
+    level : confidence level
+
+    Returns
+    -------
+    dict with ``means``: per (scenario, variant, trajectory) each metric's :class:`MeanCi` fields
+    across seeds, and ``pairs``: per (scenario, variant, a, b) each metric's paired comparison.
+    """
+    groups: dict[tuple[str, str], dict[str, dict]] = {}
+    for r in rows:
+        if r.get("status") != "ok":
+            continue
+        g = groups.setdefault((str(r["scenario"]), str(r["variant"])), {})
+        g.setdefault(str(r["trajectory"]), {})[r["seed"]] = r
+
+    def value(r: dict | None, m: str) -> float:
+        v = None if r is None else r.get(m)
+        return math.nan if v in (None, "") else float(v)
+
+    means, pairs = [], []
+    for (sc, var), by_traj in groups.items():
+        for traj, by_seed in by_traj.items():
+            entry = {"scenario": sc, "variant": var, "trajectory": traj, "n_seeds": len(by_seed)}
+            for m in METRICS:
+                entry[m] = _ci_dict(mean_ci([value(r, m) for r in by_seed.values()], level))
+            means.append(entry)
+        for a, b in pairings:
+            if a not in by_traj or b not in by_traj:
+                continue
+            seeds = sorted(set(by_traj[a]) | set(by_traj[b]), key=lambda s: (s is None, s))
+            entry = {"scenario": sc, "variant": var, "a": a, "b": b}
+            for m, lower in METRICS.items():
+                c = paired_comparison([value(by_traj[a].get(s), m) for s in seeds],
+                                      [value(by_traj[b].get(s), m) for s in seeds], lower, level)
+                entry[m] = {"n": c.n, "diff": _ci_dict(c.diff), "won": c.won, "lost": c.lost, "tied": c.tied,
+                            "share_won": c.share_won, "p_value": c.p_value, "note": c.note}
+            pairs.append(entry)
+    return {"level": level, "means": means, "pairs": pairs}
+
+
+def _ci_dict(c: MeanCi) -> dict:
+    return {"n": c.n, "mean": c.mean, "sd": c.sd, "lo": c.lo, "hi": c.hi}
+
+
+__all__ = ["METRICS", "WILCOXON_MIN_N", "MeanCi", "mean_ci", "PairedComparison", "paired_comparison",
+           "summarise"]

@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import os
 import pickle
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -199,10 +201,16 @@ class Stages:
         for line in rec.skipped[:5]:
             log.warning("odometry: %s", line)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".part")
-        with open(tmp, "wb") as fh:
-            pickle.dump(rec, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        tmp.replace(path)
+        # a temporary name of this process's own: two processes recording the same pass (sweep
+        # cells on one data set) must not write into one file, nor rename it from under each other
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".part", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                pickle.dump(rec, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
         return rec
 
     # -- online -----------------------------------------------------------------------------
