@@ -203,6 +203,44 @@ def run(
 
 
 @app.command()
+def sweep(
+    sweep_file: Path = typer.Argument(..., help="Sweep YAML (scenarios x seeds x overrides x methods), or "
+                                      "a built-in name (sweep_seeds, sweep_lag)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Sweep folder; rerunning into it skips the "
+                                       "finished cells (default: runs/sweep-<name>)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: one "
+                                          "per core)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of a running Dask "
+                                            "scheduler (tcp://host:8786) instead of a local cluster."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Evaluation at scale: every cell of a sweep on Dask, with confidence intervals across seeds."""
+    from .sweep import load_sweep, run_sweep
+    from .sweep.runner import check_sweep_folder
+
+    if workers is not None and workers < 1:
+        raise PgnssError(f"--workers must be a positive number of processes, not {workers}")
+    if workers is not None and scheduler:
+        raise PgnssError("--workers sizes a local cluster; a --scheduler's cluster has its own workers")
+    spec, path = load_sweep(sweep_file)
+    out = out or Path("runs") / f"sweep-{spec.name}"
+    check_sweep_folder(out, "--out")
+    res = _with_progress(lambda cb: run_sweep(spec, out, scheduler, workers, cb, str(path)), quiet, {})
+    typer.echo(f"{res.n_cells} cells: {res.n_skipped} finished before, {res.n_run} run, "
+               f"{len(res.failed)} failed ({res.seconds:.0f} s)")
+    for m in res.summary["means"]:
+        e = m["h_mean_m"]
+        ci = f" ± {(e['hi'] - e['lo']) / 2:.2f}" if e["n"] > 1 else ""
+        typer.echo(f"  {m['scenario']} [{m['variant']}] {m['trajectory']:24s} {e['mean']:7.2f}{ci} m "
+                   f"({e['n']} seeds)")
+    typer.echo(f"wrote {out} (cells.csv, summary.md, means.png, cells/)")
+    if not res.complete:
+        for name, why in res.failed.items():
+            typer.echo(f"error: {name}: {why}", err=True)
+        raise PgnssError(f"sweep incomplete: {len(res.failed)} cell(s) failed (rerun to retry them)")
+
+
+@app.command()
 def stream(
     config: Optional[Path] = typer.Argument(None, help="Run configuration YAML or a built-in name "
                                             "(default: the built-in urban canyon)."),

@@ -46,8 +46,14 @@ MARKER = "cell.json"
 #: the columns of ``cells.csv`` (metrics: ``h_*`` in metres, availability a share 0..1, times in s)
 COLUMNS = ("scenario", "seed", "variant", "method", "trajectory", "status", "h_mean_m", "h_p95_m", "h_rms_m",
            "availability", "n_epochs", "runtime_s", "cell_s", "folder", "error")
-#: methods that need no LiDAR pass (the data-set task records it once for the others)
-_NO_LIDAR_PASS = {"ls", "wls", "dgnss", "wls_city", "fgo_city_batch", "fgo_city_fixed_lag"}
+#: methods that use the LiDAR pass: always (the fusion), or through the perception's NLOS walls
+_FUSION = {"fusion_batch", "fusion_fixed_lag", "ukf"}
+_PERCEPTION = {"fgo_batch", "fgo_fixed_lag", "wls_nc"}
+
+
+def _uses_lidar_pass(cell: Cell) -> bool:
+    """Whether the cell's method reads the LiDAR pass (the data-set task then records it once)."""
+    return cell.method in _FUSION or (cell.method in _PERCEPTION and cell.config.perception.enabled is not False)
 
 Progress = Callable[[str, float], None]
 CellRunner = Callable[[Cell, Path], list[dict]]
@@ -90,9 +96,14 @@ def prepare_dataset(scenario_file: Path, config=None) -> str:
 
     d = simulated_dataset(Path(scenario_file), lambda stage, f: None)
     if config is not None:
-        data = load_dataset(config)
-        if data.has_lidar:
-            Stages(config, data, lambda stage, f: None).recording()
+        # best effort: a data set without usable LiDAR frames is the cells' business (a cell of
+        # wls needs none; one of fusion reports the LiDAR's error as its own)
+        try:
+            data = load_dataset(config)
+            if data.has_lidar:
+                Stages(config, data, lambda stage, f: None).recording()
+        except PgnssError as exc:
+            log.info("%s: no LiDAR pass recorded (%s)", scenario_file, exc)
     return str(d)
 
 
@@ -185,9 +196,16 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             client.close()
         return
     n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        yield client
+    # the cluster's start and close are a screen of INFO lines: keep its warnings and errors
+    dlog = logging.getLogger("distributed")
+    level = dlog.level
+    dlog.setLevel(logging.WARNING)
+    try:
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                          silence_logs=logging.WARNING) as cluster, Client(cluster) as client:
+            yield client
+    finally:
+        dlog.setLevel(level)
 
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path, scheduler: str | None = None, workers: int | None = None,
@@ -249,7 +267,7 @@ def _run_cells(client, todo: list[Cell], out: Path, runner, rows, failed, cells,
 
     first_cfg: dict[Path, object] = {}
     for c in todo:
-        if c.scenario_file is not None and c.method not in _NO_LIDAR_PASS:
+        if c.scenario_file is not None and _uses_lidar_pass(c):
             first_cfg.setdefault(c.scenario_file, c.config)
     sims = {}
     for c in todo:
