@@ -42,6 +42,7 @@ _API = {
     "UkfNavigator": "navigation.ukf", "GnssEvent": "navigation.events", "LidarEvent": "navigation.events",
     "ImuEvent": "navigation.events", "ErrorStats": "evaluation.metrics", "RunConfig": "config",
     "load_run_config": "config", "read_trajectory": "evaluation.trajectory_io",
+    "load_sweep": "sweep", "run_sweep": "sweep",
 }
 
 __all__ = ["__version__", *_API]
