@@ -1,0 +1,70 @@
+"""Sweep benchmark: the same small sweep on a LocalCluster of 1 worker and of 2 workers.
+
+The sweep: the short canyon drive (30 s, LiDAR on) on SEEDS seeds x the methods wls,
+fgo_fixed_lag and fgo_batch, one cell per (seed, method). Its data sets are simulated, and their
+LiDAR passes recorded, *before* any timing (both cached in ~/.cache/pgnss_graph; they are the
+same for both runs), so the timed runs do only the cells' work. Each timed run starts its own
+LocalCluster into a fresh folder, and its wall time includes the cluster's start and stop (a
+second or two, the same for both).
+
+    speed-up = wall(1 worker) / wall(2 workers)      (target >= 1.6 on 2 free cores)
+
+Usage:  .venv/bin/python benchmarks/bench_sweep.py [--seeds N] [--workers 1 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+METHODS = ["wls", "fgo_fixed_lag", "fgo_batch"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    args = ap.parse_args()
+
+    from pgnss_graph.sweep import SweepSpec, expand_cells, read_table, run_sweep
+    from pgnss_graph.sweep.runner import prepare_dataset
+    from pgnss_graph.sim.scenario import CONFIG_DIR
+
+    spec = SweepSpec(name="bench", scenarios=[CONFIG_DIR / "run_short_test.yaml"],
+                     seeds=list(range(31, 31 + args.seeds)), methods=METHODS)
+    root = Path(tempfile.mkdtemp(prefix="bench_sweep-"))
+    t0 = time.perf_counter()
+    prepared = set()
+    for c in expand_cells(spec, root / "prepare"):
+        if c.scenario_file in prepared:
+            continue
+        c.scenario_file.parent.mkdir(parents=True, exist_ok=True)
+        c.scenario_file.write_text(c.scenario_yaml)
+        prepare_dataset(c.scenario_file, c.config.model_copy(update={"methods": []}))
+        prepared.add(c.scenario_file)
+    t_prep = time.perf_counter() - t0
+    print(f"{len(prepared)} data sets simulated + LiDAR passes recorded (or found cached) in {t_prep:.1f} s "
+          "(not timed below)")
+
+    rows = []
+    for n in args.workers:
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        res = run_sweep(spec, root / f"workers{n}", workers=n)
+        wall = time.perf_counter() - t0
+        table = read_table(res.out_dir / "cells.csv")
+        work = sum({r["folder"]: r["cell_s"] or 0.0 for r in table}.values())
+        rows.append((n, wall, res.n_run, len(res.failed), work, load))
+    base = rows[0][1]
+    print(f"\n{'workers':>7} {'wall s':>8} {'cells':>6} {'failed':>6} {'sum of cells s':>15} "
+          f"{'speed-up':>9} {'load avg before':>16}")
+    for n, wall, cells, failed, work, load in rows:
+        print(f"{n:7d} {wall:8.1f} {cells:6d} {failed:6d} {work:15.1f} {base / wall:9.2f} {load:16.2f}")
+    print(f"\n{os.cpu_count()} cores; a load average above the cores before a run means another job shared them")
+
+
+if __name__ == "__main__":
+    main()
