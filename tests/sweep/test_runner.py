@@ -132,3 +132,36 @@ def test_a_failed_cell_is_reported_and_a_rerun_resumes(tmp_path):
     assert all(r["status"] == "ok" for r in table) and len({r["folder"] for r in table}) == 4
     assert not math.isnan(json.loads((out / "summary.json").read_text())["pairs"][0]["h_mean_m"]["diff"]["mean"])
 
+
+
+def dying_runner(log_dir: Path, method: str, seed: int):
+    """A cell runner whose worker process dies (no exception, no cleanup) on the first attempt
+    of one cell."""
+
+    def runner(cell, sweep_dir):
+        import os
+
+        flag = log_dir / f"died-{cell.seed}-{cell.method}"
+        if cell.method == method and cell.seed == seed and not flag.exists():
+            flag.touch()
+            os._exit(1)
+        return run_cell(cell, sweep_dir)
+
+    return runner
+
+
+@pytest.mark.slow  # a worker's death and restart: ~20 s on a loaded machine
+def test_a_lost_worker_costs_only_its_cell_and_an_existing_cluster_is_used(tmp_path):
+    from distributed import LocalCluster
+
+    spec, path = tiny_spec(tmp_path)
+    spec.methods = spec.methods[:1]  # wls: 2 cells
+    out = tmp_path / "sweep"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        res = run_sweep(spec, out, scheduler=cluster.scheduler_address, where=str(path),
+                        runner=dying_runner(tmp_path, "wls", 12))
+        assert (tmp_path / "died-12-wls").exists()  # the worker did die
+        # the nanny restarted the worker and the scheduler gave the cell to a live one
+        assert res.complete and res.n_run == 2
+        assert len(cluster.scheduler.workers) == 2
+    assert {r["seed"] for r in read_table(out / "cells.csv") if r["status"] == "ok"} == {11, 12}
