@@ -28,6 +28,7 @@ import logging
 import os
 import time
 import traceback
+import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -208,14 +209,14 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         dlog.setLevel(level)
 
 
-def run_sweep(spec: SweepSpec, out_dir: str | Path, scheduler: str | None = None, workers: int | None = None,
-              progress: Progress | None = None, where: str = "sweep",
+def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, scheduler: str | None = None,
+              workers: int | None = None, progress: Progress | None = None, where: str = "sweep",
               runner: CellRunner | None = None) -> SweepResult:
     """Run every unfinished cell of ``spec`` on Dask and write the sweep folder.
 
     Parameters
     ----------
-    spec : the sweep (:func:`pgnss_graph.sweep.load_sweep`)
+    spec : the sweep (:func:`pgnss_graph.sweep.load_sweep`), or a sweep file's path or built-in name
     out_dir : the sweep folder; a previous one is resumed (finished cells are skipped)
     scheduler : address of a running Dask scheduler (its workers must see ``out_dir`` and the
         package); None: a ``LocalCluster`` on this machine
@@ -232,6 +233,11 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, scheduler: str | None = None
         ``out_dir`` cannot hold a sweep
     """
     t0 = time.perf_counter()
+    if not isinstance(spec, SweepSpec):
+        from .spec import load_sweep
+
+        spec, p = load_sweep(spec)
+        where = str(p) if where == "sweep" else where
     progress = progress or (lambda stage, f: None)
     out = check_sweep_folder(out_dir).absolute()
     cells = expand_cells(spec, out, where)
@@ -273,11 +279,13 @@ def _run_cells(client, todo: list[Cell], out: Path, runner, rows, failed, cells,
     for c in todo:
         f = c.scenario_file
         if f is not None and f not in sims:
-            sims[f] = client.submit(prepare_dataset, f, first_cfg.get(f), key=f"dataset-{f.stem}", pure=False)
+            sims[f] = client.submit(prepare_dataset, f, first_cfg.get(f),
+                                    key=f"dataset-{f.stem}-{uuid.uuid4().hex[:8]}")
     futures = {}
     for c in todo:
+        # a key of its own: two cells may share a configuration key (identical run files)
         fut = client.submit(_cell_task, c, str(out), sims.get(c.scenario_file), runner,
-                            key=f"cell-{c.key}", pure=False)
+                            key=f"cell-{c.method}-{uuid.uuid4().hex[:12]}")
         futures[fut] = c
     total = len(sims) + len(futures)
     done = 0
