@@ -9,7 +9,7 @@ second or two, the same for both).
 
     speed-up = wall(1 worker) / wall(2 workers)      (target >= 1.6 on 2 free cores)
 
-Usage:  .venv/bin/python benchmarks/bench_sweep.py [--seeds N] [--workers 1 2]
+Usage:  .venv/bin/python benchmarks/bench_sweep.py [--seeds N] [--workers 1 2] [--methods M ...]
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--methods", nargs="+", default=METHODS, help="heavier ones (fusion_batch, ukf) make "
+                    "the cells' work larger against the cluster's fixed costs")
     args = ap.parse_args()
 
     from pgnss_graph.sweep import SweepSpec, expand_cells, read_table, run_sweep
@@ -34,7 +36,7 @@ def main() -> None:
     from pgnss_graph.sim.scenario import CONFIG_DIR
 
     spec = SweepSpec(name="bench", scenarios=[CONFIG_DIR / "run_short_test.yaml"],
-                     seeds=list(range(31, 31 + args.seeds)), methods=METHODS)
+                     seeds=list(range(31, 31 + args.seeds)), methods=args.methods)
     root = Path(tempfile.mkdtemp(prefix="bench_sweep-"))
     t0 = time.perf_counter()
     prepared = set()
