@@ -26,6 +26,7 @@ import io
 import json
 import logging
 import os
+import shutil
 import time
 import traceback
 import uuid
@@ -128,9 +129,12 @@ def run_cell(cell: Cell, sweep_dir: Path) -> list[dict]:
     from ..pipeline.run import RunPipeline
 
     folder = Path(sweep_dir) / cell.folder
-    marker = folder / MARKER
-    marker.unlink(missing_ok=True)  # a stale marker (another key) must not outlive this attempt
-    (folder / "error.txt").unlink(missing_ok=True)
+    # an unfinished cell's folder is this sweep's own: whatever an earlier attempt left (a stale
+    # marker of other settings, half a run folder, an error.txt) goes, so the run starts clean
+    if folder.is_dir() and not folder.is_symlink():
+        shutil.rmtree(folder)
+    elif folder.exists():
+        folder.unlink()
     t0 = time.perf_counter()
     try:
         res = RunPipeline(cell.config, folder).run()
@@ -145,7 +149,7 @@ def run_cell(cell: Cell, sweep_dir: Path) -> list[dict]:
         why = "; ".join(f"{k}: {v}" for k, v in res.errors.items())
         return [_row(cell, cell.method, "failed", str(cell.folder), error=_one_line(why), cell_s=dt)]
     rows = read_cell_rows(cell, folder, dt)
-    write_json(marker, {"key": cell.key, "label": cell.label, "pgnss_graph": __version__,
+    write_json(folder / MARKER, {"key": cell.key, "label": cell.label, "pgnss_graph": __version__,
                         "cell_s": round(dt, 3), "rows": rows})
     return rows
 
@@ -202,7 +206,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     level = dlog.level
     dlog.setLevel(logging.WARNING)
     try:
-        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                           silence_logs=logging.WARNING) as cluster, Client(cluster) as client:
             yield client
     finally:

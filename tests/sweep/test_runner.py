@@ -120,6 +120,8 @@ def test_a_failed_cell_is_reported_and_a_rerun_resumes(tmp_path):
     # a crash in the middle of a cell: its run folder may be complete, its marker is not there
     lost = out / "cells/run_short_test/default/seed11/wls" / MARKER
     lost.unlink()
+    (lost.parent / "config.yaml").unlink()  # even half a run folder (no longer a run folder)
+    (lost.parent / ".metrics.json.x1.part").write_text("{")
     before = markers(out)
     res2 = run_sweep(spec, out, workers=2, where=str(path), runner=runner)
     assert res2.complete and res2.n_skipped == 2 and res2.n_run == 2
@@ -128,6 +130,7 @@ def test_a_failed_cell_is_reported_and_a_rerun_resumes(tmp_path):
     assert all(after[k] == v for k, v in before.items())  # the finished cells were not touched
     assert set(after) == set(before) | {"cells/run_short_test/default/seed11/wls",
                                         "cells/run_short_test/default/seed12/fgo_batch"}
+    assert not (lost.parent / ".metrics.json.x1.part").exists() and (lost.parent / "config.yaml").exists()
     table = read_table(out / "cells.csv")
     assert all(r["status"] == "ok" for r in table) and len({r["folder"] for r in table}) == 4
     assert not math.isnan(json.loads((out / "summary.json").read_text())["pairs"][0]["h_mean_m"]["diff"]["mean"])
@@ -157,7 +160,7 @@ def test_a_lost_worker_costs_only_its_cell_and_an_existing_cluster_is_used(tmp_p
     spec, path = tiny_spec(tmp_path)
     spec.methods = spec.methods[:1]  # wls: 2 cells
     out = tmp_path / "sweep"
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         res = run_sweep(spec, out, scheduler=cluster.scheduler_address, where=str(path),
                         runner=dying_runner(tmp_path, "wls", 12))
         assert (tmp_path / "died-12-wls").exists()  # the worker did die
