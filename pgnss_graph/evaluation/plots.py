@@ -289,7 +289,10 @@ def sweep_means(means: list[dict], path: str | Path, metric: str = "h_mean_m", t
         x = np.arange(len(es))
         ax.bar(x, y, color="0.75", edgecolor="0.3")
         ax.errorbar(x, y, yerr=err, fmt="none", ecolor="k", capsize=4)
-        ax.set_xticks(x, [f"{e['trajectory']}\n(n={e[metric]['n']})" for e in es], fontsize=7)
+        ax.set_xticks(x, [f"{e['trajectory']} (n={e[metric]['n']})" for e in es], fontsize=7, rotation=25,
+                      ha="right")
+        if metric != "availability":
+            ax.set_ylim(bottom=0.0)  # an error is >= 0; a t interval of few seeds may reach below
         ax.set_ylabel({"h_mean_m": "2D mean error (m)", "h_p95_m": "2D p95 error (m)",
                        "availability": "availability"}.get(metric, metric))
         ax.set_title(name, fontsize=9)
