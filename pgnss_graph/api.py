@@ -155,7 +155,7 @@ def ukf(ds: LoadedDataset, lidar=None) -> UkfNavigator:
         f = ds.config.fusion
         lidar = LiveLidar(ds.data.T_body_lidar, f.odometry, LidarProducts(walls=front.lidar_nlos, scan=True),
                           f.features)
-    return UkfNavigator(ds.config.ukf, front, ds.platform(), ds.footprints, lidar)
+    return UkfNavigator(ds._stages.ukf_settings(), front, ds.platform(), ds.footprints, lidar)
 
 
 def solve_batch(nav: Navigator, passes: int | None = None, redecide: bool = True, rematch: bool | None = None,

@@ -62,6 +62,23 @@ NEEDS_WLS = (Method.WLS_NC, Method.FGO_BATCH, Method.FGO_FIXED_LAG, Method.FUSIO
 FUSION = (Method.FUSION_BATCH, Method.FUSION_FIXED_LAG, Method.UKF)
 
 
+def dataset_imu_grade(sim_dir: Path | None) -> str:
+    """The IMU grade a simulated data set was made with (its resolved ``scenario.yaml``)."""
+    import yaml
+
+    if sim_dir is None:
+        raise PgnssError("ukf.imu_grade 'dataset' needs a simulated data set: name the grade "
+                         "(consumer, automotive, tactical) or set the noise figures")
+    path = Path(sim_dir) / "scenario.yaml"
+    try:
+        grade = (yaml.safe_load(path.read_text()) or {}).get("imu", {}).get("grade")
+    except (OSError, yaml.YAMLError) as exc:
+        raise PgnssError(f"{path}: cannot read the data set's IMU grade ({exc})") from None
+    if not grade:
+        raise PgnssError(f"{path}: no imu.grade")
+    return str(grade)
+
+
 def snapshot_trajectory(sol: SnapshotSolution, name: str, runtime_s: float, status: str = "fix") -> Trajectory:
     return Trajectory(sol.week * 604800.0 + sol.tow_s, sol.pos_ecef_m, sol.available, source=name,
                       status=np.where(sol.available, status, "unavailable"), n_sat=sol.n_sat, hdop=sol.hdop,
@@ -287,9 +304,20 @@ class Stages:
         lidar = RecordedLidar(self.recording(), d.T_body_lidar, self.cfg.fusion.odometry)
         if d.imu() is None:
             log.warning("ukf: no IMU; constant-velocity prediction")
-        self.navigators["ukf"] = self._run(UkfNavigator(self.cfg.ukf, self.navigator_settings("fusion"),
+        self.navigators["ukf"] = self._run(UkfNavigator(self.ukf_settings(), self.navigator_settings("fusion"),
                                                         d.platform(g.systems), d.footprints, lidar, "ukf"))
         return self.navigators["ukf"]
+
+    def ukf_settings(self):
+        """The UKF's settings, with the IMU figures of ``ukf.imu_grade`` ('dataset': the grade the
+        simulated data set's IMU was made with)."""
+        s = self.cfg.ukf
+        if not s.imu_grade:
+            return s
+        grade = s.imu_grade
+        if grade == "dataset":
+            grade = dataset_imu_grade(self.data.sim_dir)
+        return s.with_imu_grade(grade)
 
     # -- snapshot with the navigator's decisions --------------------------------------------
     def wls_nc(self) -> Trajectory:

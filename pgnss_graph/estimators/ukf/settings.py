@@ -2,19 +2,41 @@
 
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field
+
+
+#: datasheet figures of three IMU grades (those the simulator offers, ``scenario.imu.grade``): the
+#: white-noise densities (gyro rad/s/sqrt(Hz), accelerometer m/s^2/sqrt(Hz)), the bias random
+#: walks (rad/s^2/sqrt(Hz), m/s^3/sqrt(Hz)) and the turn-on bias sigmas (rad/s, m/s^2)
+IMU_GRADE_NOISE: dict[str, dict[str, float]] = {
+    "consumer": {"gyro_noise_rad_s_sqrt_hz": 3.0e-4, "accel_noise_m_s2_sqrt_hz": 4.0e-3,
+                 "gyro_bias_rw_rad_s2_sqrt_hz": 4.0e-5, "accel_bias_rw_m_s3_sqrt_hz": 4.0e-4,
+                 "init_gyro_bias_sigma_rad_s": math.radians(0.3), "init_accel_bias_sigma_m_s2": 0.08},
+    "automotive": {"gyro_noise_rad_s_sqrt_hz": 1.0e-4, "accel_noise_m_s2_sqrt_hz": 1.0e-3,
+                   "gyro_bias_rw_rad_s2_sqrt_hz": 5.0e-6, "accel_bias_rw_m_s3_sqrt_hz": 1.0e-4,
+                   "init_gyro_bias_sigma_rad_s": math.radians(0.05), "init_accel_bias_sigma_m_s2": 0.02},
+    "tactical": {"gyro_noise_rad_s_sqrt_hz": 5.0e-6, "accel_noise_m_s2_sqrt_hz": 2.5e-4,
+                 "gyro_bias_rw_rad_s2_sqrt_hz": 1.0e-7, "accel_bias_rw_m_s3_sqrt_hz": 1.0e-5,
+                 "init_gyro_bias_sigma_rad_s": math.radians(0.0003), "init_accel_bias_sigma_m_s2": 0.003},
+}
 
 
 class UkfSettings(BaseModel):
     """Noise, initialisation and unscented-transform settings of the reference UKF.
 
     Noise densities are continuous-time (per sqrt(Hz)); the defaults are a consumer-grade MEMS
-    IMU (the simulator's ``consumer`` grade), deliberately not optimistic.
+    IMU (the simulator's ``consumer`` grade), deliberately not optimistic. ``imu_grade`` takes
+    the IMU figures of a grade instead (:data:`IMU_GRADE_NOISE`; 'dataset': the grade a
+    simulated data set was made with, so that the filter's IMU model matches the IMU the graph's
+    preintegration sees); figures the configuration changed from their defaults are kept.
     """
 
     model_config = ConfigDict(extra="forbid")
+    imu_grade: Optional[str] = Field(None, pattern="^(consumer|automotive|tactical|dataset)$",
+                                     description="IMU noise of this grade (None: the figures below)")
     # IMU noise (body frame)
     gyro_noise_rad_s_sqrt_hz: float = Field(3.0e-4, gt=0)
     accel_noise_m_s2_sqrt_hz: float = Field(4.0e-3, gt=0)
@@ -65,3 +87,13 @@ class UkfSettings(BaseModel):
     kappa: float = 0.0
     gate_probability: Optional[float] = Field(0.9999, gt=0, lt=1, description="None: no gating")
     max_exclusions: int = Field(3, ge=0, description="GNSS satellites excluded per epoch, at most")
+
+    def with_imu_grade(self, grade: str) -> "UkfSettings":
+        """These settings with the IMU figures of ``grade`` where the configuration left them
+        at their defaults (a figure changed from its default wins: by value, not by whether a
+        file named it, since a resolved configuration names every key)."""
+        if grade not in IMU_GRADE_NOISE:
+            raise ValueError(f"unknown IMU grade {grade!r} (one of {', '.join(IMU_GRADE_NOISE)})")
+        fields = type(self).model_fields
+        figures = {k: v for k, v in IMU_GRADE_NOISE[grade].items() if getattr(self, k) == fields[k].default}
+        return self.model_copy(update=figures)
