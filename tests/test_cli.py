@@ -119,3 +119,21 @@ def test_run_shows_stage_lines_when_its_output_goes_to_a_file(tmp_path, monkeypa
     q = subprocess.run([sys.executable, "-m", "pgnss_graph", "run", str(tmp_path / "run.yaml"), "--out",
                         str(tmp_path / "o2"), "-q"], capture_output=True, text=True, timeout=600)
     assert q.returncode == 0 and "started" not in q.stderr
+
+
+def test_sweep_runs_then_resumes(tmp_path):
+    from tests.sweep.test_runner import TINY
+
+    (tmp_path / "tiny.yaml").write_text(TINY)
+    out = tmp_path / "sweep"
+    # a local cluster's start and 4 cells: over pgnss()'s 2 minutes on a loaded machine
+    r = subprocess.run([sys.executable, "-m", "pgnss_graph", "sweep", str(tmp_path / "tiny.yaml"), "--out", str(out),
+                        "--workers", "2", "-q"], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert "4 cells: 0 finished before, 4 run, 0 failed" in r.stdout
+    assert "fgo_batch" in r.stdout and "(2 seeds)" in r.stdout
+    assert (out / "cells.csv").is_file() and (out / "summary.md").is_file()
+    r = pgnss("sweep", tmp_path / "tiny.yaml", "--out", out, "-q")
+    assert r.returncode == 0 and "4 cells: 4 finished before, 0 run, 0 failed" in r.stdout
+    r = pgnss("sweep", tmp_path / "tiny.yaml", "--out", tmp_path / "tiny.yaml")
+    assert r.returncode == 1 and "--out" in r.stderr and "expected a folder" in r.stderr
