@@ -150,7 +150,7 @@ def run_cell(cell: Cell, sweep_dir: Path) -> list[dict]:
         return [_row(cell, cell.method, "failed", str(cell.folder), error=_one_line(why), cell_s=dt)]
     rows = read_cell_rows(cell, folder, dt)
     write_json(folder / MARKER, {"key": cell.key, "label": cell.label, "pgnss_graph": __version__,
-                        "cell_s": round(dt, 3), "rows": rows})
+                                 "cell_s": round(dt, 3), "rows": rows})  # last: the cell is finished
     return rows
 
 
