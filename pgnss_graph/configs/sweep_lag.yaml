@@ -9,8 +9,11 @@ methods: [fgo_fixed_lag, fusion_fixed_lag]
 overrides:
   graph.lag_s: [5, 10, 20]
   graph.pseudorange_robust.kernel: [huber, cauchy]
-# within each (lag, kernel) variant, a - b per seed
+# a - b per seed: within each (lag, kernel) variant, or across two ('name [variant]')
 pairings:
   - [fusion_fixed_lag, fgo_fixed_lag]
-  - [fusion_fixed_lag_filter, fgo_fixed_lag_filter]
   - [fusion_fixed_lag, fusion_fixed_lag_filter]   # what the lag buys over the zero-delay estimate
+  - ["fusion_fixed_lag [graph.lag_s=5 graph.pseudorange_robust.kernel=cauchy]",
+     "fusion_fixed_lag [graph.lag_s=20 graph.pseudorange_robust.kernel=cauchy]"]
+  - ["fusion_fixed_lag [graph.lag_s=20 graph.pseudorange_robust.kernel=huber]",
+     "fusion_fixed_lag [graph.lag_s=20 graph.pseudorange_robust.kernel=cauchy]"]

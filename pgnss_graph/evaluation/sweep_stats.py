@@ -145,7 +145,9 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
     ----------
     rows : one dict per (cell, trajectory) with ``scenario``, ``variant``, ``seed``, ``trajectory``,
         ``status`` ('ok' counts) and the :data:`METRICS` (m; availability a share 0..1; None: none)
-    pairings : (a, b) trajectory names compared as ``a - b`` on every (scenario, variant) that has both
+    pairings : (a, b) trajectory names compared as ``a - b`` on every (scenario, variant) that has both;
+        a side ``'name [variant]'`` takes that variant's trajectory (a comparison across variants,
+        e.g. ``('fgo_fixed_lag [graph.lag_s=5]', 'fgo_fixed_lag [graph.lag_s=20]')``), once per scenario
     level : confidence level
 
     Returns
@@ -160,29 +162,57 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
         g = groups.setdefault((str(r["scenario"]), str(r["variant"])), {})
         g.setdefault(str(r["trajectory"]), {})[r["seed"]] = r
 
-    def value(r: dict | None, m: str) -> float:
-        v = None if r is None else r.get(m)
-        return math.nan if v in (None, "") else float(v)
-
     means, pairs = [], []
     for (sc, var), by_traj in groups.items():
         for traj, by_seed in by_traj.items():
             entry = {"scenario": sc, "variant": var, "trajectory": traj, "n_seeds": len(by_seed)}
             for m in METRICS:
-                entry[m] = _ci_dict(mean_ci([value(r, m) for r in by_seed.values()], level))
+                entry[m] = _ci_dict(mean_ci([_value(r, m) for r in by_seed.values()], level))
             means.append(entry)
         for a, b in pairings:
-            if a not in by_traj or b not in by_traj:
-                continue
-            seeds = sorted(set(by_traj[a]) | set(by_traj[b]), key=lambda s: (s is None, s))
-            entry = {"scenario": sc, "variant": var, "a": a, "b": b}
-            for m, lower in METRICS.items():
-                c = paired_comparison([value(by_traj[a].get(s), m) for s in seeds],
-                                      [value(by_traj[b].get(s), m) for s in seeds], lower, level)
-                entry[m] = {"n": c.n, "diff": _ci_dict(c.diff), "won": c.won, "lost": c.lost, "tied": c.tied,
-                            "share_won": c.share_won, "p_value": c.p_value, "note": c.note}
-            pairs.append(entry)
+            (ta, va), (tb, vb) = parse_side(a), parse_side(b)
+            if va is not None or vb is not None:
+                continue  # across variants: below, once per scenario
+            if ta in by_traj and tb in by_traj:
+                pairs.append(_pair(sc, var, a, b, by_traj[ta], by_traj[tb], level))
+    scenarios = sorted({sc for sc, _ in groups})
+    for a, b in pairings:
+        (ta, va), (tb, vb) = parse_side(a), parse_side(b)
+        if va is None and vb is None:
+            continue
+        va, vb = va or vb, vb or va  # a side without a variant takes the other's
+        for sc in scenarios:
+            ga, gb = groups.get((sc, va), {}), groups.get((sc, vb), {})
+            if ta in ga and tb in gb:
+                pairs.append(_pair(sc, f"{va} vs {vb}", a, b, ga[ta], gb[tb], level))
     return {"level": level, "means": means, "pairs": pairs}
+
+
+def parse_side(side: str) -> tuple[str, str | None]:
+    """A pairing side: ``'trajectory'`` (in each variant) or ``'trajectory [variant]'`` (that
+    variant's, e.g. ``'fgo_fixed_lag [graph.lag_s=5]'``): (trajectory, variant or None)."""
+    side = side.strip()
+    if side.endswith("]") and "[" in side:
+        name, _, var = side[:-1].partition("[")
+        return name.strip(), var.strip()
+    return side, None
+
+
+def _pair(sc: str, var: str, a: str, b: str, by_a: dict, by_b: dict, level: float) -> dict:
+    """The paired comparison of two trajectories' per-seed rows (``by_a``, ``by_b``: seed -> row)."""
+    seeds = sorted(set(by_a) | set(by_b), key=lambda s: (s is None, s))
+    entry = {"scenario": sc, "variant": var, "a": a, "b": b}
+    for m, lower in METRICS.items():
+        c = paired_comparison([_value(by_a.get(s), m) for s in seeds], [_value(by_b.get(s), m) for s in seeds],
+                              lower, level)
+        entry[m] = {"n": c.n, "diff": _ci_dict(c.diff), "won": c.won, "lost": c.lost, "tied": c.tied,
+                    "share_won": c.share_won, "p_value": c.p_value, "note": c.note}
+    return entry
+
+
+def _value(r: dict | None, m: str) -> float:
+    v = None if r is None else r.get(m)
+    return math.nan if v in (None, "") else float(v)
 
 
 def _ci_dict(c: MeanCi) -> dict:
@@ -190,4 +220,4 @@ def _ci_dict(c: MeanCi) -> dict:
 
 
 __all__ = ["METRICS", "WILCOXON_MIN_N", "MeanCi", "mean_ci", "PairedComparison", "paired_comparison",
-           "summarise"]
+           "summarise", "parse_side"]

@@ -42,18 +42,12 @@ def summary_markdown(spec: SweepSpec, summary: dict, table: list[dict], failed: 
             lines.append(f"| {e['trajectory']} | {e['n_seeds']} | {_ci(e['h_mean_m'])} | {_ci(e['h_p95_m'])} | "
                          f"{_ci(e['availability'], 1, 100.0)} |")
         lines.append("")
-        pairs = [p for p in summary["pairs"] if (p["scenario"], p["variant"]) == (sc, var)]
-        if pairs:
-            lines += ["Paired per seed (a − b; a negative error difference: a better):", "",
-                      "| a − b | metric | seeds | mean difference | a wins | Wilcoxon p | note |",
-                      "|---|---|---:|---:|---:|---:|---|"]
-            for p in pairs:
-                for m in METRICS:
-                    c = p[m]
-                    scale = 100.0 if m == "availability" else 1.0
-                    lines.append(f"| {p['a']} − {p['b']} | {m} | {c['n']} | {_ci(c['diff'], 2, scale)} | "
-                                 f"{c['won']}/{c['n']} | {_f(c['p_value'], 3)} | {c['note']} |")
-            lines.append("")
+        lines += _pairs_table([p for p in summary["pairs"] if (p["scenario"], p["variant"]) == (sc, var)])
+    across = [p for p in summary["pairs"] if (p["scenario"], p["variant"]) not in by_group]
+    if across:
+        lines += ["## Across variants", ""]
+        for sc in sorted({p["scenario"] for p in across}):
+            lines += [f"{sc}:", ""] + _pairs_table([p for p in across if p["scenario"] == sc])
     missing = [f"{a} − {b}" for a, b in spec.pairings
                if not any((p["a"], p["b"]) == (a, b) for p in summary["pairs"])]
     if missing:
@@ -63,6 +57,21 @@ def summary_markdown(spec: SweepSpec, summary: dict, table: list[dict], failed: 
         lines += [f"- {k}: {v}" for k, v in failed.items()] + [""]
     lines += ["![means](means.png)", ""]
     return "\n".join(lines)
+
+
+def _pairs_table(pairs: list[dict]) -> list[str]:
+    if not pairs:
+        return []
+    lines = ["Paired per seed (a − b; a negative error difference: a better):", "",
+             "| a − b | metric | seeds | mean difference | a wins | Wilcoxon p | note |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    for p in pairs:
+        for m in METRICS:
+            c = p[m]
+            scale = 100.0 if m == "availability" else 1.0
+            lines.append(f"| {p['a']} − {p['b']} | {m} | {c['n']} | {_ci(c['diff'], 2, scale)} | "
+                         f"{c['won']}/{c['n']} | {_f(c['p_value'], 3)} | {c['note']} |")
+    return lines + [""]
 
 
 def write_summary(out: Path, spec: SweepSpec, summary: dict, table: list[dict], failed: dict[str, str]) -> None:

@@ -36,6 +36,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .. import __version__
 from ..config import DatasetKind, RunConfig, load_run_config
 from ..errors import ConfigError
+from ..evaluation.sweep_stats import parse_side
 from ..methods import Method
 from ..sim.scenario import Scenario, builtin_or_path, format_validation_error, load_yaml_model, scenario_to_yaml
 
@@ -54,7 +55,8 @@ class SweepSpec(BaseModel):
     methods : the methods, one cell each
     fixed : dot path -> value, applied to every cell
     overrides : dot path -> list of values; every combination is one *variant*
-    pairings : (a, b) trajectory names compared seed by seed as ``a - b``
+    pairings : (a, b) trajectory names compared seed by seed as ``a - b`` within each variant, or
+        across two: ``'fgo_fixed_lag [graph.lag_s=5]'`` names a variant's trajectory
     plots : per-cell run plots (off by default: they cost seconds a cell and the sweep's summary
         has its own figure)
     level : confidence level of the intervals (0.95: 95 %)
@@ -272,6 +274,13 @@ def expand_cells(spec: SweepSpec, out_dir: str | Path, where: str = "sweep") -> 
                     key_src = json.dumps(resolved, sort_keys=True) + (sc_text or "") + __version__
                     key = hashlib.sha256(key_src.encode()).hexdigest()[:16]
                     cells.append(Cell(stem, seed_used, _label(combo), m.value, cfg, sc_file, sc_text, key))
+    variants = {c.variant for c in cells}
+    for pair in spec.pairings:
+        for side in pair:
+            _, var = parse_side(side)
+            if var is not None and var not in variants:
+                raise ConfigError(f"{where}: pairings: {side!r}: no variant {var!r} (the sweep's: "
+                                  f"{', '.join(sorted(variants))})")
     folders = [c.folder for c in cells]
     if len(set(folders)) != len(folders):
         raise ConfigError(f"{where}: two cells share a folder (scenarios with the same file name, or "

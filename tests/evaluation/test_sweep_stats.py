@@ -95,3 +95,24 @@ def test_missing_seeds_are_not_paired():
     assert c.n == 1 and c.won == 1
     with pytest.raises(ValueError):
         paired_comparison([1.0], [1.0, 2.0])
+
+
+def test_summarise_means_and_pairs_within_and_across_variants():
+    from pgnss_graph.evaluation.sweep_stats import summarise
+
+    rows = []
+    for seed, (a5, a20, b5) in {1: (1.0, 2.0, 1.5), 2: (1.2, 2.6, 1.1), 3: (0.8, 1.9, 1.4)}.items():
+        for var, traj, v in (("lag=5", "fgo", a5), ("lag=20", "fgo", a20), ("lag=5", "wls", b5)):
+            rows.append({"scenario": "s", "variant": var, "seed": seed, "trajectory": traj, "status": "ok",
+                         "h_mean_m": v, "h_p95_m": 2 * v, "availability": 1.0})
+    rows.append({"scenario": "s", "variant": "lag=5", "seed": 4, "trajectory": "fgo", "status": "failed",
+                 "h_mean_m": None, "h_p95_m": None, "availability": None})
+    s = summarise(rows, [("fgo", "wls"), ("fgo [lag=5]", "fgo [lag=20]")])
+    m = next(e for e in s["means"] if (e["variant"], e["trajectory"]) == ("lag=5", "fgo"))
+    assert m["n_seeds"] == 3 and m["h_mean_m"]["mean"] == pytest.approx(1.0)  # the failed cell is out
+    within = [p for p in s["pairs"] if p["variant"] == "lag=5"]
+    assert len(within) == 1 and within[0]["h_mean_m"]["won"] == 2  # fgo beats wls on seeds 1 and 3
+    across = [p for p in s["pairs"] if p["variant"] == "lag=5 vs lag=20"]
+    assert len(across) == 1
+    c = across[0]["h_mean_m"]
+    assert c["n"] == 3 and c["won"] == 3 and c["diff"]["mean"] == pytest.approx(np.mean([-1.0, -1.4, -1.1]))

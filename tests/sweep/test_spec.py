@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from pgnss_graph.errors import ConfigError
+from pgnss_graph.evaluation.sweep_stats import parse_side
 from pgnss_graph.sim.scenario import load_scenario
 from pgnss_graph.sweep import expand_cells, load_sweep
 
@@ -74,6 +75,8 @@ def test_without_seeds_the_scenario_file_keeps_its_own(tmp_path):
     ({"fixed": {"methods": ["wls"]}}, "methods is the sweep's own list"),
     ({"scenarios": ["nowhere.yaml"]}, "run configuration not found: nowhere.yaml"),
     ({"scenarios": []}, "scenarios: List should have at least 1 item"),
+    ({"overrides": {"graph.lag_s": [5, 10]}, "pairings": [["wls [graph.lag_s=7]", "wls [graph.lag_s=5]"]]},
+     "no variant 'graph.lag_s=7'"),
 ])
 def test_a_bad_sweep_file_names_the_file_and_the_key(tmp_path, changes, message):
     p = sweep_file(tmp_path, **changes)
@@ -101,4 +104,5 @@ def test_the_shipped_sweeps_expand(tmp_path):
         cells = expand_cells(spec, tmp_path / name, str(where))
         assert len({c.seed for c in cells}) >= 8 and spec.pairings
         traj = {m.value for m in spec.methods} | {m.value + "_filter" for m in spec.methods}
-        assert all(a in traj and b in traj for a, b in spec.pairings), spec.pairings
+        names = [parse_side(x)[0] for pair in spec.pairings for x in pair]
+        assert all(n in traj for n in names), spec.pairings
