@@ -15,6 +15,19 @@ class PseudorangeMode(str, Enum):
     DOUBLE_DIFFERENCE = "double_difference"
 
 
+class PseudorangeVariance(str, Enum):
+    """The pseudorange variance model of the graph's (and the UKF's) GNSS measurements.
+
+    ``herrera``: elevation and C/N0 (``gnss.weighting.herrera_variance_factor``, the snapshot
+    WLS's). ``snr``: C/N0 alone, ``snr_floor_m^2 + pseudorange_sigma0_m^2 * 10^(-(C/N0-45)/10)``
+    (``gnss.weighting.snr_variance_m2``; Shetty & Gao's SNR-based covariance); with a base station
+    it enters the double differences' dense covariance A (R_u + R_b) A^T as the rover's R_u.
+    """
+
+    HERRERA = "herrera"
+    SNR = "snr"
+
+
 class Factorization(str, Enum):
     """How iSAM2 factorises. QR (default): the clocks, in seconds, enter the Doppler factors
     with c/dt and the clock chain with its tiny random walk, so the system's condition number
@@ -48,7 +61,10 @@ class GraphSettings(BaseModel):
     lag_s: float = Field(20.0, gt=0, description="fixed-lag smoother window")
     elev_mask_deg: float = Field(15.0, ge=0, lt=90)
     cn0_mask_dbhz: float = Field(0.0, ge=0)
-    pseudorange_sigma0_m: float = Field(3.0, gt=0)
+    pseudorange_sigma0_m: float = Field(3.0, gt=0, description="herrera: at the zenith and a strong signal; "
+                                        "snr: at 45 dB-Hz")
+    pseudorange_variance: PseudorangeVariance = PseudorangeVariance.HERRERA
+    snr_floor_m: float = Field(0.5, ge=0, description="snr: the sigma that no signal power removes")
     pseudorange_robust: RobustSettings = RobustSettings(kernel=Kernel.CAUCHY, k=2.0)
     pseudorange_mode: PseudorangeMode = PseudorangeMode.UNDIFFERENCED
     use_doppler: bool = True

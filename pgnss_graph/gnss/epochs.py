@@ -31,7 +31,7 @@ from .observables import CodeObservables
 from .rinex.nav import NavData
 from .spp import SnapshotSolution
 from .time import SECONDS_PER_WEEK
-from .weighting import herrera_variance_factor
+from .weighting import herrera_variance_factor, snr_variance_m2
 
 
 @dataclass
@@ -194,7 +194,8 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
                  base_var_m2: np.ndarray | None = None, interval_s: float | None = None,
                  x0_ecef_m: np.ndarray | None = None,
                  nominal_s: tuple[np.ndarray, np.ndarray] | None = None,
-                 first_index: int = 0, first_record: int = 0) -> list[GnssEpoch]:
+                 first_index: int = 0, first_record: int = 0, variance_model: str = "herrera",
+                 snr_floor_m: float = 0.5) -> list[GnssEpoch]:
     """One :class:`GnssEpoch` per receiver epoch (epochs without usable satellites are kept, empty).
 
     Every epoch is built from its own records and what came before it (causal): the nominal
@@ -204,6 +205,9 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
     :func:`pgnss_graph.gnss.dgnss.record_corrections`. A live stream builds one epoch at a time
     (``navigation.sources.GnssEventBuilder``): it passes the epoch's (nominal time, offset) in ``nominal_s``, its
     last fix as ``x0_ecef_m``, and the numbers of the epochs and records before it.
+    ``variance_model``: the pseudoranges' variance, 'herrera' (``sigma0_m^2 * q``, elevation and
+    C/N0) or 'snr' (:func:`~pgnss_graph.gnss.weighting.snr_variance_m2` with ``sigma0_m`` at
+    45 dB-Hz and ``snr_floor_m``); the Doppler keeps the Herrera scaling either way.
     """
     if nominal_s is not None:
         nominal, offset_s = (np.asarray(a, float) for a in nominal_s)
@@ -244,10 +248,19 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
     pr = co.pr_m - C_M_S * offset_s[ep] - iono - trop
     rate = -co.wavelength_m * co.doppler_hz
     rate_sigma = np.clip(doppler_sigma_m_s * np.sqrt(q), doppler_sigma_m_s, 50 * doppler_sigma_m_s)
+    # the Herrera branch computes exactly what it did before the option existed (bit for bit)
+    if variance_model == "snr":
+        pr_var = snr_variance_m2(co.cn0_dbhz, sigma0_m, snr_floor_m)
+        pr_sig = np.sqrt(pr_var)
+    elif variance_model == "herrera":
+        pr_var = sigma0_m**2 * q
+        pr_sig = sigma0_m * np.sqrt(q)
+    else:
+        raise ValueError(f"unknown pseudorange variance model {variance_model!r} (herrera, snr)")
     sd = sd_sig = None
     if base_corr_m is not None:
         sd = pr + iono - base_corr_m  # the base correction carries the ionosphere: keep it in
-        sd_sig = np.sqrt(sigma0_m**2 * q + base_var_m2)
+        sd_sig = np.sqrt(pr_var + base_var_m2)
     systems = sol.clock_systems
     clk_s = {s: np.where(np.isfinite(sol.clock_m[:, j]), sol.clock_m[:, j] / C_M_S - offset_s, np.nan)
              for j, s in enumerate(systems)}
@@ -258,7 +271,7 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
         m = np.nonzero(ok[a:b])[0] + a
         out.append(GnssEpoch(
             index=first_index + e, t_s=float(nominal[e]), sat=co.sat[m], system=co.system[m], pr_m=pr[m],
-            pr_sigma_m=sigma0_m * np.sqrt(q[m]), sat_pos_ecef_m=co.sat_pos_ecef_m[m],
+            pr_sigma_m=pr_sig[m], sat_pos_ecef_m=co.sat_pos_ecef_m[m],
             sat_vel_ecef_m_s=co.sat_vel_ecef_m_s[m], sat_clk_s=co.sat_clk_s[m],
             sat_clk_drift_s_s=co.sat_clk_drift_s_s[m], rate_m_s=rate[m], rate_sigma_m_s=rate_sigma[m],
             wavelength_m=co.wavelength_m[m],

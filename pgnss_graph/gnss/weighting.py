@@ -37,3 +37,23 @@ def elevation_variance_factor(el_rad: np.ndarray) -> np.ndarray:
     """1 / sin^2(el): the elevation-only model."""
     el = np.maximum(np.asarray(el_rad, float), np.deg2rad(1.0))
     return 1.0 / np.sin(el) ** 2
+
+
+#: C/N0 where a record has none (Herrera's midpoint, F + (T - F)/2)
+MISSING_CN0_DBHZ = 0.5 * (HERRERA_T_DBHZ + HERRERA_F_DBHZ)
+
+
+def snr_variance_m2(cn0_dbhz: np.ndarray, sigma_at_45dbhz_m: float, floor_m: float = 0.0) -> np.ndarray:
+    """C/N0 (SNR) pseudorange variance, m^2: ``floor^2 + sigma45^2 * 10^(-(C/N0 - 45 dB-Hz)/10)``.
+
+    The code loop's thermal-noise variance is inversely proportional to the linear c/n0 (the
+    DLL jitter formula), so the second term is that law scaled to ``sigma_at_45dbhz_m`` at
+    45 dB-Hz; ``floor_m`` is what does not shrink with the signal's power (multipath, residual
+    atmosphere). This is the SIGMA-epsilon form (Hartinger & Brunner 1999) of the SNR-based
+    covariance Shetty & Gao use for the double-differenced pseudoranges of their GPS-LiDAR
+    fusion (ION GNSS+ 2017); the constants are this project's. No elevation term: a low signal
+    is weighted by what its C/N0 says of it, a blocked high one too. Shapes (n,).
+    """
+    s = np.asarray(cn0_dbhz, float)
+    s = np.where(np.isfinite(s), s, MISSING_CN0_DBHZ)
+    return floor_m**2 + sigma_at_45dbhz_m**2 * 10.0 ** (-(s - 45.0) / 10.0)

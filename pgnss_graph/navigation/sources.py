@@ -19,7 +19,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from ..datasets.ros_messages import unix_ns_to_gps
-from ..estimators.settings import GraphSettings
+from ..estimators.settings import GraphSettings, PseudorangeVariance
 from ..gnss.dgnss import record_corrections
 from ..gnss.epochs import build_epochs
 from ..gnss.observables import CodeObservables, code_observables
@@ -71,7 +71,8 @@ def gnss_inputs(rover: Observations, nav: NavData, systems: str, graph: GraphSet
         corr, var, _ = record_corrections(rc, bc, base_pos_ecef_m, SppConfig(elev_mask_deg=g.elev_mask_deg, iono=False),
                                           causal=True)
     epochs = build_epochs(rc, wls, nav, g.elev_mask_deg, g.cn0_mask_dbhz, g.pseudorange_sigma0_m,
-                          g.doppler_sigma_m_s, corr, var, interval_s=rover.header.interval_s, x0_ecef_m=x0)
+                          g.doppler_sigma_m_s, corr, var, interval_s=rover.header.interval_s, x0_ecef_m=x0,
+                          variance_model=PseudorangeVariance(g.pseudorange_variance).value, snr_floor_m=g.snr_floor_m)
     return GnssInputs([GnssEvent(e.t_s, e) for e in epochs], rc, bc, wls, list(wls.clock_systems))
 
 
@@ -130,7 +131,9 @@ class GnssEventBuilder:
                                                                                 iono=False), causal=True)
         (ep,) = build_epochs(rc, wls, self.nav, g.elev_mask_deg, g.cn0_mask_dbhz, g.pseudorange_sigma0_m,
                              g.doppler_sigma_m_s, corr, var, x0_ecef_m=self.last_fix, nominal_s=nominal,
-                             first_index=self.n_epochs, first_record=self.n_records)
+                             first_index=self.n_epochs, first_record=self.n_records,
+                             variance_model=PseudorangeVariance(g.pseudorange_variance).value,
+                             snr_floor_m=g.snr_floor_m)
         if np.isfinite(wls.pos_ecef_m[0]).all():
             self.last_fix = wls.pos_ecef_m[0].copy()
         self.n_epochs += 1

@@ -99,7 +99,7 @@ def test_the_command_reports_a_bad_file_in_one_line(tmp_path):
 
 
 def test_the_shipped_sweeps_expand(tmp_path):
-    for name in ("sweep_seeds", "sweep_lag", "sweep_like_for_like"):
+    for name in ("sweep_seeds", "sweep_lag", "sweep_like_for_like", "sweep_dd_covariance"):
         spec, where = load_sweep(name)
         cells = expand_cells(spec, tmp_path / name, str(where))
         assert len({c.seed for c in cells}) >= 8 and spec.pairings
