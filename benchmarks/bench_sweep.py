@@ -59,13 +59,15 @@ def main() -> None:
         wall = time.perf_counter() - t0
         table = read_table(res.out_dir / "cells.csv")
         work = sum({r["folder"]: r["cell_s"] or 0.0 for r in table}.values())
-        rows.append((n, wall, res.n_run, len(res.failed), work, load))
+        cpu = sum({r["folder"]: r["cell_cpu_s"] or 0.0 for r in table}.values())
+        rows.append((n, wall, res.n_run, len(res.failed), work, cpu / work if work else float("nan"), load))
     base = rows[0][1]
     print(f"\n{'workers':>7} {'wall s':>8} {'cells':>6} {'failed':>6} {'sum of cells s':>15} "
-          f"{'speed-up':>9} {'load avg before':>16}")
-    for n, wall, cells, failed, work, load in rows:
-        print(f"{n:7d} {wall:8.1f} {cells:6d} {failed:6d} {work:15.1f} {base / wall:9.2f} {load:16.2f}")
-    print(f"\n{os.cpu_count()} cores; a load average above the cores before a run means another job shared them")
+          f"{'cpu/wall':>9} {'speed-up':>9} {'load avg before':>16}")
+    for n, wall, cells, failed, work, share, load in rows:
+        print(f"{n:7d} {wall:8.1f} {cells:6d} {failed:6d} {work:15.1f} {share:9.2f} {base / wall:9.2f} {load:16.2f}")
+    print(f"\n{os.cpu_count()} cores. cpu/wall: the CPU time the cells got per second of their wall time (the "
+          "cells are single-threaded: 1.0 is a core of their own; below it another job shared the cores)")
 
 
 if __name__ == "__main__":

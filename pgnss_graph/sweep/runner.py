@@ -45,9 +45,11 @@ log = logging.getLogger("pgnss_graph.sweep")
 
 #: the complete marker of a cell folder (written last, atomically)
 MARKER = "cell.json"
-#: the columns of ``cells.csv`` (metrics: ``h_*`` in metres, availability a share 0..1, times in s)
+#: the columns of ``cells.csv`` (metrics: ``h_*`` in metres, availability a share 0..1, times in s:
+#: ``runtime_s`` the method's own, ``cell_s`` the cell's wall time, ``cell_cpu_s`` its CPU time,
+#: below ``cell_s`` when the worker shared its core)
 COLUMNS = ("scenario", "seed", "variant", "method", "trajectory", "status", "h_mean_m", "h_p95_m", "h_rms_m",
-           "availability", "n_epochs", "runtime_s", "cell_s", "folder", "error")
+           "availability", "n_epochs", "runtime_s", "cell_s", "cell_cpu_s", "folder", "error")
 #: methods that use the LiDAR pass: always (the fusion), or through the perception's NLOS walls
 _FUSION = {"fusion_batch", "fusion_fixed_lag", "ukf"}
 _PERCEPTION = {"fgo_batch", "fgo_fixed_lag", "wls_nc"}
@@ -109,14 +111,16 @@ def prepare_dataset(scenario_file: Path, config=None) -> str:
     return str(d)
 
 
-def read_cell_rows(cell: Cell, folder: Path, cell_s: float | None = None) -> list[dict]:
+def read_cell_rows(cell: Cell, folder: Path, cell_s: float | None = None,
+                   cell_cpu_s: float | None = None) -> list[dict]:
     """The table rows of a finished run folder: one per trajectory in its ``metrics.json``."""
     metrics = json.loads((folder / "metrics.json").read_text())
     rows = []
     for name, m in metrics["methods"].items():
         rows.append(_row(cell, name, "ok", str(cell.folder), h_mean_m=m.get("h_mean_m"),
                          h_p95_m=m.get("h_p95_m"), h_rms_m=m.get("h_rms_m"), availability=m.get("availability"),
-                         n_epochs=m.get("n_epochs"), runtime_s=m.get("runtime_s"), cell_s=cell_s))
+                         n_epochs=m.get("n_epochs"), runtime_s=m.get("runtime_s"), cell_s=cell_s,
+                         cell_cpu_s=cell_cpu_s))
     return rows
 
 
@@ -135,7 +139,7 @@ def run_cell(cell: Cell, sweep_dir: Path) -> list[dict]:
         shutil.rmtree(folder)
     elif folder.exists():
         folder.unlink()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         res = RunPipeline(cell.config, folder).run()
     except Exception as exc:  # noqa: BLE001 -- any failure is this cell's, the sweep goes on
@@ -148,7 +152,7 @@ def run_cell(cell: Cell, sweep_dir: Path) -> list[dict]:
     if res.errors:
         why = "; ".join(f"{k}: {v}" for k, v in res.errors.items())
         return [_row(cell, cell.method, "failed", str(cell.folder), error=_one_line(why), cell_s=dt)]
-    rows = read_cell_rows(cell, folder, dt)
+    rows = read_cell_rows(cell, folder, dt, time.process_time() - c0)
     write_json(folder / MARKER, {"key": cell.key, "label": cell.label, "pgnss_graph": __version__,
                                  "cell_s": round(dt, 3), "rows": rows})  # last: the cell is finished
     return rows
@@ -324,7 +328,7 @@ def _row(cell: Cell, trajectory: str, status: str, folder: str, error: str = "",
     r.update(scenario=cell.scenario, seed=cell.seed, variant=cell.variant, method=cell.method,
              trajectory=trajectory, status=status, folder=folder, error=error)
     for k, v in metrics.items():
-        r[k] = round(float(v), 3) if k == "cell_s" and v is not None else v
+        r[k] = round(float(v), 3) if k in ("cell_s", "cell_cpu_s") and v is not None else v
     return r
 
 
@@ -347,7 +351,7 @@ def read_table(path: str | Path) -> list[dict]:
             for k, v in r.items():
                 if v == "":
                     row[k] = None
-                elif k in ("h_mean_m", "h_p95_m", "h_rms_m", "availability", "runtime_s", "cell_s"):
+                elif k in ("h_mean_m", "h_p95_m", "h_rms_m", "availability", "runtime_s", "cell_s", "cell_cpu_s"):
                     row[k] = float(v)
                 elif k in ("seed", "n_epochs"):
                     row[k] = int(v)
