@@ -9,7 +9,7 @@ second or two, the same for both).
 
     speed-up = wall(1 worker) / wall(2 workers)      (target >= 1.6 on 2 free cores)
 
-Usage:  .venv/bin/python benchmarks/bench_sweep.py [--seeds N] [--workers 1 2] [--methods M ...]
+Usage:  .venv/bin/python benchmarks/bench_sweep.py [--seeds N] [--first-seed K] [--workers 1 2] [--methods M ...]
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ METHODS = ["wls", "fgo_fixed_lag", "fgo_batch"]
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--first-seed", type=int, default=31)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--methods", nargs="+", default=METHODS, help="heavier ones (fusion_batch, ukf) make "
                     "the cells' work larger against the cluster's fixed costs")
@@ -36,7 +37,7 @@ def main() -> None:
     from pgnss_graph.sim.scenario import CONFIG_DIR
 
     spec = SweepSpec(name="bench", scenarios=[CONFIG_DIR / "run_short_test.yaml"],
-                     seeds=list(range(31, 31 + args.seeds)), methods=args.methods)
+                     seeds=list(range(args.first_seed, args.first_seed + args.seeds)), methods=args.methods)
     root = Path(tempfile.mkdtemp(prefix="bench_sweep-"))
     t0 = time.perf_counter()
     prepared = set()
