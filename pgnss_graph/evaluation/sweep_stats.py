@@ -153,7 +153,7 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
     Returns
     -------
     dict with ``means``: per (scenario, variant, trajectory) each metric's :class:`MeanCi` fields
-    across seeds, and ``pairs``: per (scenario, variant, a, b) each metric's paired comparison.
+    across seeds and its median, and ``pairs``: per (scenario, variant, a, b) each metric's paired comparison.
     """
     groups: dict[tuple[str, str], dict[str, dict]] = {}
     for r in rows:
@@ -167,7 +167,10 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
         for traj, by_seed in by_traj.items():
             entry = {"scenario": sc, "variant": var, "trajectory": traj, "n_seeds": len(by_seed)}
             for m in METRICS:
-                entry[m] = _ci_dict(mean_ci([_value(r, m) for r in by_seed.values()], level))
+                vals = np.array([_value(r, m) for r in by_seed.values()], float)
+                entry[m] = _ci_dict(mean_ci(vals, level))
+                # the median beside the mean: one city where a method fails moves the mean alone
+                entry[m]["median"] = float(np.median(vals[np.isfinite(vals)])) if np.isfinite(vals).any() else math.nan
             means.append(entry)
         for a, b in pairings:
             (ta, va), (tb, vb) = parse_side(a), parse_side(b)

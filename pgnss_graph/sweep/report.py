@@ -36,10 +36,12 @@ def summary_markdown(spec: SweepSpec, summary: dict, table: list[dict], failed: 
     for e in summary["means"]:
         by_group.setdefault((e["scenario"], e["variant"]), []).append(e)
     for (sc, var), es in by_group.items():
-        lines += [f"## {sc} [{var}]", "", "| trajectory | seeds | mean error (m) | p95 (m) | availability (%) |",
-                  "|---|---:|---:|---:|---:|"]
+        lines += [f"## {sc} [{var}]", "",
+                  "| trajectory | seeds | mean error (m) | median (m) | p95 (m) | availability (%) |",
+                  "|---|---:|---:|---:|---:|---:|"]
         for e in sorted(es, key=lambda e: e["trajectory"]):
-            lines.append(f"| {e['trajectory']} | {e['n_seeds']} | {_ci(e['h_mean_m'])} | {_ci(e['h_p95_m'])} | "
+            lines.append(f"| {e['trajectory']} | {e['n_seeds']} | {_ci(e['h_mean_m'])} | "
+                         f"{_f(e['h_mean_m'].get('median'))} | {_ci(e['h_p95_m'])} | "
                          f"{_ci(e['availability'], 1, 100.0)} |")
         lines.append("")
         lines += _pairs_table([p for p in summary["pairs"] if (p["scenario"], p["variant"]) == (sc, var)])

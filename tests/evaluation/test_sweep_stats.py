@@ -110,6 +110,7 @@ def test_summarise_means_and_pairs_within_and_across_variants():
     s = summarise(rows, [("fgo", "wls"), ("fgo [lag=5]", "fgo [lag=20]")])
     m = next(e for e in s["means"] if (e["variant"], e["trajectory"]) == ("lag=5", "fgo"))
     assert m["n_seeds"] == 3 and m["h_mean_m"]["mean"] == pytest.approx(1.0)  # the failed cell is out
+    assert m["h_mean_m"]["median"] == pytest.approx(1.0) and m["h_p95_m"]["median"] == pytest.approx(2.0)
     within = [p for p in s["pairs"] if p["variant"] == "lag=5"]
     assert len(within) == 1 and within[0]["h_mean_m"]["won"] == 2  # fgo beats wls on seeds 1 and 3
     across = [p for p in s["pairs"] if p["variant"] == "lag=5 vs lag=20"]
