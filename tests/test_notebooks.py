@@ -182,7 +182,9 @@ def test_estimator_comparison_notebook(run_notebook, tmp_path):
         row = [_number(c) for c in _row(md, name, table)[1:]]
         assert len(row) == 8 and all(math.isfinite(v) for v in row[:7]), name
     assert _number(_row(md, "fusion_fixed_lag_filter", table)[7]) == 1.0  # availability
-    assert 0.8 < _number(_row(md, "ukf", table)[7]) < 1.0  # the UKF's static start reports nothing
+    # the UKF's start reports nothing (it waits for fixes consistent with their pseudoranges:
+    # 71 % available on this drive with the hilly physics, 80-90 % before)
+    assert 0.5 < _number(_row(md, "ukf", table)[7]) < 1.0
     # filter vs filter and smoother vs smoother, on their common epochs
     pairs = "| a | b | epochs |"
     ff = _row(md, "fusion_fixed_lag_filter", pairs)

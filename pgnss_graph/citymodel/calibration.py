@@ -31,14 +31,16 @@ class MatchCovarianceModel(BaseModel):
     and the kept-aside ones)."""
 
     model_config = ConfigDict(extra="forbid")
-    # `pgnss calibrate` (the two calibration canyons pooled, 436 accepted matches; NEES 3.35
-    # -> 3.00): horizontally the map's own error dominates (0.86 m per axis, which no number of
-    # features averages away; rms 0.80 m in one city, 0.93 m in the other); vertically the ground
-    # features alone explain the errors (fitted vertical floor 5e-9 m), their information
-    # inflated 5.6x for the correlation of neighbouring features that eq. (14) ignores.
-    scale: float = Field(5.60, gt=0)
-    floor_h_m: float = Field(0.862, ge=0)
-    floor_v_m: float = Field(0.0, ge=0)
+    # `pgnss calibrate` (the two calibration canyons pooled, physics: current, 381 accepted
+    # matches; NEES 303.7 -> 3.00, horizontal 2.00 of 2, vertical 1.04 of 1): horizontally the
+    # map's own error dominates (0.74 m per axis, which no number of features averages away);
+    # vertically the map's ground, 0.5 m off at each footprint's base, leaves 0.21 m; the feature
+    # information is inflated 75x for the correlation of neighbouring features that eq. (14)
+    # ignores (the ground's hundreds of features most: with its own vertical scale the fit gives
+    # a horizontal 68x and the same NEES). On the flat wave-1 canyons the fit was 5.6 / 0.862 / 0.
+    scale: float = Field(75.4, gt=0)
+    floor_h_m: float = Field(0.745, ge=0)
+    floor_v_m: float = Field(0.207, ge=0)
     # not fitted by `pgnss calibrate` (a prior on the map, added by the matcher where it knows the
     # walls: navigation.matching.FootprintOrientation): OSM-grade footprints are turned by about a
     # degree, which moves a wall by that angle times its distance from the footprint's centre

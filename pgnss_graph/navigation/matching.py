@@ -66,6 +66,7 @@ class PriorMatch:
     jump_m: float
     n_features: int
     seconds: float = float("nan")
+    wall_fitness: float = float("nan")
 
 
 class FootprintOrientation:
@@ -188,8 +189,8 @@ class CityModelMatcher:
         """Match at epoch k. ``d_ep_fr``: (4, 4) LiDAR motion from the epoch to the frame time.
         ``search_m`` > 0 (no recent prior: start-up, or lost) also starts ICP from a grid of
         horizontal offsets within that radius (Shetty & Gao, Fig. 5), screened by the coarsest
-        level alone; the ``search_keep`` starts fitting best there run in full, and the gated
-        match with the highest fitness is kept; the jump gate grows by the radius.
+        level alone; the ``search_keep`` starts fitting the walls best there run in full, and the
+        gated match with the highest wall fitness is kept; the jump gate grows by the radius.
         ``free_enu``: (3, f) ENU directions the scan does not constrain (:func:`scan_free_directions`):
         the match keeps the guess along them, before its jump is gated."""
         if le is None or le.scan_m is None:
@@ -208,7 +209,7 @@ class CityModelMatcher:
                     G_try = G.copy()
                     G_try[:2, 3] += off
                     coarse.append(match_scan(self.model, le.scan_m, G_try, None, None,
-                                             levels=s.max_correspondence_m[:1]).fitness)
+                                             levels=s.max_correspondence_m[:1]).wall_fitness)
                 offsets = [offsets[i] for i in np.argsort(coarse)[::-1][: s.search_keep]]
         U = None if free_enu is None or np.asarray(free_enu).shape[1] == 0 else np.asarray(free_enu, float)
         best = None
@@ -226,7 +227,8 @@ class CityModelMatcher:
             m.jump_m = float(np.linalg.norm(m.T_map_lidar[:2, 3] - G[:2, 3]))
             if search_m > 0 and not m.ok and m.reason.startswith("jump") and m.jump_m <= s.max_jump_m + search_m:
                 m.ok, m.reason = True, ""
-            if best is None or (m.ok, m.fitness) > (best.ok, best.fitness):
+            # ranked by the walls: the ground fits at any horizontal offset
+            if best is None or (m.ok, m.wall_fitness) > (best.ok, best.wall_fitness):
                 best = m
         m = best
         T_map_body = m.T_map_lidar @ np.linalg.inv(d_ep_fr) @ np.linalg.inv(self.T_body_lidar)
@@ -248,7 +250,7 @@ class CityModelMatcher:
                 self._recent.append((le.t_ref_s, shares))
         return PriorMatch(k, ok, reason, T_map_body[:3, 3].copy(), cov, m.info_map,
                           np.asarray(T_enu_body_guess.translation()), m.fitness, m.rmse_m, m.jump_m,
-                          m.n_features, time.perf_counter() - t_start)
+                          m.n_features, time.perf_counter() - t_start, m.wall_fitness)
 
 
 def scan_free_directions(constraint, R_enu_lidar: np.ndarray, degenerate_below: float,

@@ -4,6 +4,8 @@ nothing finished is."""
 
 from __future__ import annotations
 
+import time
+
 import json
 import math
 import uuid
@@ -166,5 +168,9 @@ def test_a_lost_worker_costs_only_its_cell_and_an_existing_cluster_is_used(tmp_p
         assert (tmp_path / "died-12-wls").exists()  # the worker did die
         # the nanny restarted the worker and the scheduler gave the cell to a live one
         assert res.complete and res.n_run == 2
+        for _ in range(240):  # the restarted worker registers again when it is up (loaded machine)
+            if len(cluster.scheduler.workers) == 2:
+                break
+            time.sleep(0.5)
         assert len(cluster.scheduler.workers) == 2
     assert {r["seed"] for r in read_table(out / "cells.csv") if r["status"] == "ok"} == {11, 12}
