@@ -209,8 +209,6 @@ def test_fusion_through_a_30s_outage_of_the_built_in_canyon():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="missed since issue 14: 4.16 m mean in the outage (bound 3 m): the UKF "
-                   "takes the AHRS run on the IMU's samples (1-5 deg) and the hills")
 def test_ukf_through_a_30s_outage_of_the_built_in_canyon():
     """The reference UKF bridges the same outage with its IMU and odometry."""
     ((_, st),) = _through_the_canyon_outage(lambda ds, lid: pg.ukf(ds, lidar=lid), smoothed_too=False)
