@@ -217,9 +217,6 @@ def test_fusion_with_the_preintegrated_imu_on_the_short_drive(short_imu):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="missed since issue 14: fusion_fixed_lag 1.73 m with the IMU (0.94 m with "
-                   "wave-1 physics): the short hilly drive's matches share a 1.1 m map error "
-                   "(tests/navigation/test_never_worse.py)")
 def test_fusion_with_the_preintegrated_imu_on_the_short_drive_accuracy(short_imu):
     m = short_imu.metrics["methods"]
     assert m["fusion_fixed_lag"]["h_mean_m"] <= 1.3 and m["fusion_batch"]["h_mean_m"] <= 1.3
