@@ -200,20 +200,26 @@ def _slug(text: str) -> str:
     return s
 
 
+def _edited(model, data: dict, edits: dict[str, Any], key_prefix: str, validation_prefix: str):
+    """``model`` validated from ``data`` with the dot-path ``edits`` applied; a bad path or value
+    is a ConfigError prefixed with ``key_prefix`` + the path, or ``validation_prefix``."""
+    for k, v in edits.items():
+        try:
+            _set_path(data, k, v)
+        except ConfigError as exc:
+            raise ConfigError(f"{key_prefix}{k}: {exc}") from None
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(validation_prefix + format_validation_error(exc)) from None
+
+
 def _scenario_for(cfg: RunConfig, edits: dict[str, Any], where: str) -> tuple[Scenario, str]:
     """The run's scenario with ``edits`` (dot paths below ``scenario.``) applied to the file's own
     keys, so a ``physics`` preset still fills in only what the file and the edits leave out."""
     path = cfg.dataset.scenario
     raw = yaml.safe_load(path.read_text()) or {}
-    for k, v in edits.items():
-        try:
-            _set_path(raw, k, v)
-        except ConfigError as exc:
-            raise ConfigError(f"{where}: scenario.{k}: {exc}") from None
-    try:
-        sc = Scenario.model_validate(raw)
-    except ValidationError as exc:
-        raise ConfigError(f"{where}: scenario {path.name}: " + format_validation_error(exc)) from None
+    sc = _edited(Scenario, raw, edits, f"{where}: scenario.", f"{where}: scenario {path.name}: ")
     if sc.city.footprints_file is not None and not sc.city.footprints_file.is_absolute():
         sc.city.footprints_file = (path.parent / sc.city.footprints_file).resolve()
     return sc, scenario_to_yaml(sc)
@@ -239,15 +245,7 @@ def expand_cells(spec: SweepSpec, out_dir: str | Path, where: str = "sweep") -> 
             run_edits = {k: v for k, v in edits.items() if not k.startswith(SCENARIO_PREFIX)}
             data = base.model_dump(mode="json")
             data["plots"] = spec.plots
-            for k, v in run_edits.items():
-                try:
-                    _set_path(data, k, v)
-                except ConfigError as exc:
-                    raise ConfigError(f"{where}: {k}: {exc}") from None
-            try:
-                cfg0 = RunConfig.model_validate(data)
-            except ValidationError as exc:
-                raise ConfigError(f"{where}: {_label(run_edits)}: " + format_validation_error(exc)) from None
+            cfg0 = _edited(RunConfig, data, run_edits, f"{where}: ", f"{where}: {_label(run_edits)}: ")
             simulated = cfg0.dataset.kind == DatasetKind.SIMULATED
             if not simulated and (sc_edits or spec.seeds):
                 raise ConfigError(f"{where}: {run_path.name} reads RINEX files: seeds and scenario.* "
