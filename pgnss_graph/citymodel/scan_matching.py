@@ -116,7 +116,6 @@ class ModelCloud:
     def __init__(self, footprints: list[Footprint], s: MatchSettings | None = None) -> None:
         self.s = s or MatchSettings()
         pts, nrm = _sample_walls(footprints, self.s.spacing_m, self.s.max_wall_height_m)
-        self.n_wall = len(pts)
         self._wall_tree = cKDTree(pts) if len(pts) else None
         if self.s.ground and footprints:
             gp, gn = _sample_ground(footprints, self.s.ground_spacing_m, pad_m=self.s.radius_m)
@@ -241,9 +240,9 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
         out.ok, out.reason = False, f"fitness {fitness:.2f} < {s.min_fitness}"
     elif wall < s.min_wall_fitness:
         out.ok, out.reason = False, f"wall fitness {wall:.2f} < {s.min_wall_fitness}"
-    elif rmse > s.max_rmse_ratio * (levels or s.max_correspondence_m)[-1]:
+    elif rmse > s.max_rmse_ratio * final_m:
         out.ok, out.reason = False, (f"inlier RMSE {rmse:.2f} m > {s.max_rmse_ratio} x the "
-                                     f"{(levels or s.max_correspondence_m)[-1]} m correspondence distance")
+                                     f"{final_m} m correspondence distance")
     elif jump > s.max_jump_m:
         out.ok, out.reason = False, f"jump {jump:.1f} m from the guess > {s.max_jump_m} m"
     if features is not None:
