@@ -20,8 +20,10 @@ class PseudorangeVariance(str, Enum):
 
     ``herrera``: elevation and C/N0 (``gnss.weighting.herrera_variance_factor``, the snapshot
     WLS's). ``snr``: C/N0 alone, ``snr_floor_m^2 + pseudorange_sigma0_m^2 * 10^(-(C/N0-45)/10)``
-    (``gnss.weighting.snr_variance_m2``; Shetty & Gao's SNR-based covariance); with a base station
-    it enters the double differences' dense covariance A (R_u + R_b) A^T as the rover's R_u.
+    (``gnss.weighting.snr_variance_m2``; Shetty & Gao's SNR-based covariance, eqs. 20-21). With a
+    base station the rover's and the base's records both take the chosen model (R_u and R_b of
+    the double differences' dense covariance A (R_u + R_b) A^T). How the two fit real double
+    differences: ``evaluation.dd_consistency`` and ``pgnss dd-consistency``.
     """
 
     HERRERA = "herrera"

@@ -28,15 +28,20 @@ from .observables import CodeObservables
 from .rinex.nav import NavData
 from .spp import SnapshotSolution, SppConfig, solve_snapshot
 from .time import gps_seconds
-from .weighting import herrera_variance_factor
+from .weighting import pseudorange_variance_m2
 from ..frames import azimuth_elevation, ecef_to_geodetic
 
 log = logging.getLogger("pgnss_graph.dgnss")
 
 
-def base_corrections(base: CodeObservables, base_pos_ecef_m: np.ndarray, cfg: SppConfig
+def base_corrections(base: CodeObservables, base_pos_ecef_m: np.ndarray, cfg: SppConfig,
+                     variance_model: str = "herrera", snr_floor_m: float = 0.5
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pseudorange corrections of every base record.
+
+    ``variance_model``/``snr_floor_m``: the base records' variance
+    (:func:`~pgnss_graph.gnss.weighting.pseudorange_variance_m2` with ``cfg.sigma0_m``), the
+    model the rover's records take, so that a double difference's covariance is of one model.
 
     Returns
     -------
@@ -54,13 +59,14 @@ def base_corrections(base: CodeObservables, base_pos_ecef_m: np.ndarray, cfg: Sp
     if cfg.cn0_mask_dbhz > 0:
         ok &= ~(base.cn0_dbhz < cfg.cn0_mask_dbhz)
     corr = np.where(ok, corr, np.nan)
-    var = cfg.sigma0_m**2 * herrera_variance_factor(el, base.cn0_dbhz)
+    var = pseudorange_variance_m2(variance_model, el, base.cn0_dbhz, cfg.sigma0_m, snr_floor_m)
     return corr, var, el
 
 
 def record_corrections(rover: CodeObservables, base: CodeObservables, base_pos_ecef_m: np.ndarray,
                        cfg: SppConfig, max_age_s: float = 30.0, causal: bool = False,
-                       tolerance_s: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       tolerance_s: float = 0.05, variance_model: str = "herrera",
+                       snr_floor_m: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Base correction for every rover record (the base record of the same satellite at the base
     epoch nearest in time, within ``max_age_s``).
 
@@ -79,7 +85,7 @@ def record_corrections(rover: CodeObservables, base: CodeObservables, base_pos_e
     PgnssError
         if no rover epoch has a base epoch within ``max_age_s``.
     """
-    corr_b, var_b, _ = base_corrections(base, base_pos_ecef_m, cfg)
+    corr_b, var_b, _ = base_corrections(base, base_pos_ecef_m, cfg, variance_model, snr_floor_m)
     t_r = gps_seconds(rover.epoch_week, rover.epoch_tow_s)
     t_b = gps_seconds(base.epoch_week, base.epoch_tow_s)
     if causal:

@@ -31,7 +31,7 @@ from .observables import CodeObservables
 from .rinex.nav import NavData
 from .spp import SnapshotSolution
 from .time import SECONDS_PER_WEEK
-from .weighting import herrera_variance_factor, snr_variance_m2
+from .weighting import herrera_variance_factor, pseudorange_variance_m2
 
 
 @dataclass
@@ -248,15 +248,8 @@ def build_epochs(co: CodeObservables, sol: SnapshotSolution, nav: NavData | None
     pr = co.pr_m - C_M_S * offset_s[ep] - iono - trop
     rate = -co.wavelength_m * co.doppler_hz
     rate_sigma = np.clip(doppler_sigma_m_s * np.sqrt(q), doppler_sigma_m_s, 50 * doppler_sigma_m_s)
-    # the Herrera branch computes exactly what it did before the option existed (bit for bit)
-    if variance_model == "snr":
-        pr_var = snr_variance_m2(co.cn0_dbhz, sigma0_m, snr_floor_m)
-        pr_sig = np.sqrt(pr_var)
-    elif variance_model == "herrera":
-        pr_var = sigma0_m**2 * q
-        pr_sig = sigma0_m * np.sqrt(q)
-    else:
-        raise ValueError(f"unknown pseudorange variance model {variance_model!r} (herrera, snr)")
+    pr_var = pseudorange_variance_m2(variance_model, el, co.cn0_dbhz, sigma0_m, snr_floor_m)
+    pr_sig = np.sqrt(pr_var)
     sd = sd_sig = None
     if base_corr_m is not None:
         sd = pr + iono - base_corr_m  # the base correction carries the ionosphere: keep it in

@@ -57,3 +57,24 @@ def snr_variance_m2(cn0_dbhz: np.ndarray, sigma_at_45dbhz_m: float, floor_m: flo
     s = np.asarray(cn0_dbhz, float)
     s = np.where(np.isfinite(s), s, MISSING_CN0_DBHZ)
     return floor_m**2 + sigma_at_45dbhz_m**2 * 10.0 ** (-(s - 45.0) / 10.0)
+
+
+#: the pseudorange variance models :func:`pseudorange_variance_m2` knows
+VARIANCE_MODELS = ("herrera", "snr")
+
+
+def pseudorange_variance_m2(model: str, el_rad: np.ndarray, cn0_dbhz: np.ndarray, sigma0_m: float,
+                            snr_floor_m: float = 0.5) -> np.ndarray:
+    """Pseudorange variance (n,), m^2, of one of :data:`VARIANCE_MODELS`.
+
+    ``herrera``: ``sigma0_m^2 * q(el, C/N0)`` (:func:`herrera_variance_factor`); ``snr``:
+    :func:`snr_variance_m2` with ``sigma0_m`` at 45 dB-Hz and ``snr_floor_m`` (no elevation term).
+    The rover's and the base's records take the same model, as Shetty & Gao's eqs. 20-21 do for
+    the user and the reference receiver.
+    """
+    if model == "herrera":
+        el = np.asarray(el_rad, float)
+        return sigma0_m**2 * herrera_variance_factor(np.where(np.isfinite(el), el, np.pi / 2), cn0_dbhz)
+    if model == "snr":
+        return snr_variance_m2(cn0_dbhz, sigma0_m, snr_floor_m)
+    raise ValueError(f"unknown pseudorange variance model {model!r} (one of {', '.join(VARIANCE_MODELS)})")

@@ -68,8 +68,7 @@ def gnss_inputs(rover: Observations, nav: NavData, systems: str, graph: GraphSet
         wls = solve_snapshot(rc, spp or SppConfig.for_method("wls"), nav, x0_ecef_m=x0, method="wls")
     corr = var = None
     if bc is not None and base_pos_ecef_m is not None:
-        corr, var, _ = record_corrections(rc, bc, base_pos_ecef_m, SppConfig(elev_mask_deg=g.elev_mask_deg, iono=False),
-                                          causal=True)
+        corr, var, _ = _base_corrections(rc, bc, base_pos_ecef_m, g)
     epochs = build_epochs(rc, wls, nav, g.elev_mask_deg, g.cn0_mask_dbhz, g.pseudorange_sigma0_m,
                           g.doppler_sigma_m_s, corr, var, interval_s=rover.header.interval_s, x0_ecef_m=x0,
                           variance_model=PseudorangeVariance(g.pseudorange_variance).value, snr_floor_m=g.snr_floor_m)
@@ -127,8 +126,7 @@ class GnssEventBuilder:
         corr = var = None
         if self._base and self.base_pos is not None:
             bc = _concat(self._base)
-            corr, var, _ = record_corrections(rc, bc, self.base_pos, SppConfig(elev_mask_deg=g.elev_mask_deg,
-                                                                                iono=False), causal=True)
+            corr, var, _ = _base_corrections(rc, bc, self.base_pos, g)
         (ep,) = build_epochs(rc, wls, self.nav, g.elev_mask_deg, g.cn0_mask_dbhz, g.pseudorange_sigma0_m,
                              g.doppler_sigma_m_s, corr, var, x0_ecef_m=self.last_fix, nominal_s=nominal,
                              first_index=self.n_epochs, first_record=self.n_records,
@@ -139,6 +137,16 @@ class GnssEventBuilder:
         self.n_epochs += 1
         self.n_records += int(rc.pr_m.size)
         return GnssEvent(ep.t_s, ep)
+
+
+def _base_corrections(rc: CodeObservables, bc: CodeObservables, base_pos_ecef_m: np.ndarray,
+                      g: GraphSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The latest base epoch's corrections of every rover record, their variance of the graph's
+    pseudorange model (rover and base alike), as a live link has them."""
+    cfg = SppConfig(elev_mask_deg=g.elev_mask_deg, iono=False, sigma0_m=g.pseudorange_sigma0_m)
+    return record_corrections(rc, bc, base_pos_ecef_m, cfg, causal=True,
+                              variance_model=PseudorangeVariance(g.pseudorange_variance).value,
+                              snr_floor_m=g.snr_floor_m)
 
 
 def _concat(parts: list[CodeObservables]) -> CodeObservables:

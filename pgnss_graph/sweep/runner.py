@@ -212,9 +212,27 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     try:
         with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                           silence_logs=logging.WARNING) as cluster, Client(cluster) as client:
-            yield client
+            try:
+                yield client
+            finally:
+                _quiet_worker_shutdown(client)
     finally:
         dlog.setLevel(level)
+
+
+def _silence_heartbeat() -> None:
+    logging.getLogger("distributed.worker").setLevel(logging.CRITICAL)
+
+
+def _quiet_worker_shutdown(client) -> None:
+    """A LocalCluster closes its scheduler while a worker may still send a heartbeat, which that
+    worker logs as an ERROR with a traceback after a sweep that went well (dask/distributed
+    #7105, open). The sweep is over by now (every cell's outcome is in its folder), so the
+    workers' own log is turned down for the shutdown only."""
+    try:
+        client.run(_silence_heartbeat)
+    except Exception:  # a worker that is gone has nothing left to log
+        pass
 
 
 def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, scheduler: str | None = None,

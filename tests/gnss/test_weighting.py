@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pgnss_graph.gnss.time import gps_seconds
 from pgnss_graph.gnss.weighting import MISSING_CN0_DBHZ, herrera_variance_factor, snr_variance_m2
 
 
@@ -32,7 +33,10 @@ def test_the_epochs_carry_the_chosen_model(tmp_path):
         cfg.dataset.scenario = tmp_path / "sc.yaml"
         cfg.graph.pseudorange_variance = model
         cfg.graph.snr_floor_m = 0.7
-        got[model] = [ev.epoch for ev in api.load_dataset(cfg).gnss().events]
+        inputs = api.load_dataset(cfg).gnss()
+        got[model] = [ev.epoch for ev in inputs.events]
+    base = inputs.base
+    t_base = gps_seconds(base.epoch_week, base.epoch_tow_s)
     n = 0
     for h, s in zip(got["herrera"], got["snr"]):
         assert np.array_equal(h.sat, s.sat) and np.array_equal(h.pr_m, s.pr_m)
@@ -41,11 +45,13 @@ def test_the_epochs_carry_the_chosen_model(tmp_path):
         sigma0 = 3.0
         assert s.pr_sigma_m == pytest.approx(np.sqrt(snr_variance_m2(s.cn0_dbhz, sigma0, 0.7)))
         assert h.pr_sigma_m == pytest.approx(sigma0 * np.sqrt(herrera_variance_factor(h.el_rad, h.cn0_dbhz)))
-        # the base's variance is the same in both: what the rover model adds differs
-        ok = np.isfinite(h.sd_sigma_m)
-        base_h = h.sd_sigma_m[ok] ** 2 - h.pr_sigma_m[ok] ** 2
+        # the base's records take the model too (Shetty & Gao's eq. 21): their C/N0 by hand
+        ok = np.isfinite(s.sd_sigma_m)
         base_s = s.sd_sigma_m[ok] ** 2 - s.pr_sigma_m[ok] ** 2
-        assert base_s == pytest.approx(base_h, abs=1e-6)
+        j = np.searchsorted(t_base, s.t_s + 0.05, "right") - 1
+        rec = {str(sat): k for k, sat in zip(np.nonzero(base.epoch == j)[0], base.sat[base.epoch == j])}
+        cn0_b = np.array([base.cn0_dbhz[rec[str(sat)]] for sat in s.sat[ok]])
+        assert base_s == pytest.approx(snr_variance_m2(cn0_b, sigma0, 0.7), rel=1e-9)
         assert np.array_equal(h.rate_sigma_m_s, s.rate_sigma_m_s)  # the Doppler keeps its scaling
         n += int(ok.sum())
     assert n > 100
