@@ -311,6 +311,33 @@ def calibrate(
     typer.echo(f"wrote {out} (fusion runs in {run_dir})")
 
 
+@app.command("dd-consistency")
+def dd_consistency_cmd(
+    config: Path = typer.Argument(..., help="Run configuration of a data set with a base station "
+                                  "(e.g. configs/hk_klt_20210610.yaml)."),
+    model: Optional[list[str]] = typer.Option(None, "--model", help="Variance model(s) to score "
+                                              "(default: herrera and snr)."),
+    split: Optional[list[str]] = typer.Option(None, "--split", help="Calibration epochs: first, last "
+                                              "(half of the drive) or alternate (default: all three)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Also write the tables to this Markdown file."),
+) -> None:
+    """Which pseudorange variance model fits the data set's double differences (no truth needed)."""
+    from .analysis.dd_covariance import SPLITS, consistency_table, dd_consistency
+    from .config import load_run_config
+    from .gnss.weighting import VARIANCE_MODELS
+    from .io.solution_files import atomic_write, check_writable_file
+
+    if out is not None:
+        check_writable_file(out, "--out")
+    res = dd_consistency(load_run_config(config), tuple(model or VARIANCE_MODELS), tuple(split or SPLITS))
+    text = "\n\n".join(f"## calibration epochs: {sp}\n\n{consistency_table(rows)}" for sp, rows in res.items())
+    typer.echo(text)
+    if out is not None:
+        with atomic_write(out) as f:
+            f.write(text + "\n")
+        typer.echo(f"wrote {out}", err=True)
+
+
 class PlainProgress:
     """Progress as plain lines for logs (CI, ``nohup``, a notebook cell): one line when a stage
     starts and every ~10 % of it, with the elapsed and the estimated remaining time, flushed."""

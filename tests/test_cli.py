@@ -137,3 +137,18 @@ def test_sweep_runs_then_resumes(tmp_path):
     assert r.returncode == 0 and "4 cells: 4 finished before, 0 run, 0 failed" in r.stdout
     r = pgnss("sweep", tmp_path / "tiny.yaml", "--out", tmp_path / "tiny.yaml")
     assert r.returncode == 1 and "--out" in r.stderr and "expected a folder" in r.stderr
+
+
+@pytest.mark.realdata
+def test_dd_consistency_command(tmp_path):
+    data_path("hk-klt-20210610")
+    cfg = __import__("pathlib").Path(__file__).parents[1] / "configs" / "hk_klt_20210610.yaml"
+    r = pgnss("dd-consistency", cfg, "--split", "alternate", "--out", tmp_path / "dd.md")
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "dd.md").read_text()
+    assert "## calibration epochs: alternate" in text and "| herrera |" in text and "| snr |" in text
+    r = pgnss("dd-consistency", cfg, "--split", "sideways")
+    assert r.returncode == 1 and "unknown split 'sideways'" in r.stderr
+    data_path("hk-tst-20190428")
+    r = pgnss("dd-consistency", cfg.parent / "hk_tst_20190428.yaml", "--model", "snr")
+    assert r.returncode == 1 and "has no base station" in r.stderr
