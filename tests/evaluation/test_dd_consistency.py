@@ -152,3 +152,22 @@ def test_real_double_differences_klt():
             assert s.n_calibration > 80 and s.n_heldout > 80
             assert np.isfinite([s.scale, s.mean_t_dof, s.ks, s.reml_per_dof]).all()
         print(split, consistency_table(rows), sep="\n")
+
+
+@pytest.mark.realdata
+def test_herrera_fits_the_short_real_baseline_better():
+    """1 m static baseline (noise and multipath only): Herrera's elevation + C/N0 model has the
+    higher held-out likelihood whichever half calibrates (measured: -0.80 against -0.88 and
+    -0.72 against -0.79 per degree of freedom)."""
+    from pathlib import Path
+
+    from pgnss_graph.analysis.dd_covariance import dd_consistency
+    from pgnss_graph.config import load_run_config
+    from tests.conftest import data_path
+
+    data_path("japan-static-2024")
+    cfg = load_run_config(Path(__file__).parents[2] / "configs" / "japan_static_2024.yaml")
+    for split, (h, s) in dd_consistency(cfg, splits=("first", "last")).items():
+        assert (h.model, s.model) == ("herrera", "snr")
+        assert h.reml_per_dof > s.reml_per_dof + 0.03, split
+        assert 0.7 < h.mean_t_dof < 1.4 and 0.7 < s.mean_t_dof < 1.4  # the scale carries over on a static site
