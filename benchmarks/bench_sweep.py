@@ -9,7 +9,13 @@ second or two, the same for both).
 
     speed-up = wall(1 worker) / wall(2 workers)      (target >= 1.6 on 2 free cores)
 
+The first timed run of a process pays for cold caches (the data sets read from disk, the
+workers' first imports): measured 2.40x in the order 1 then 2 workers, 1.56x in the order 2
+then 1, on the same cells. ``--repeat R`` runs the worker counts R times, alternating the order,
+and the speed-up is the ratio of the median wall times.
+
 Usage:  .venv/bin/python benchmarks/bench_sweep.py [--seeds N] [--first-seed K] [--workers 1 2] [--methods M ...]
+                                                   [--repeat R]
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--first-seed", type=int, default=31)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each worker count, alternating the order")
     ap.add_argument("--methods", nargs="+", default=METHODS, help="heavier ones (fusion_batch, ukf) make "
                     "the cells' work larger against the cluster's fixed costs")
     args = ap.parse_args()
@@ -53,20 +60,26 @@ def main() -> None:
           "(not timed below)")
 
     rows = []
-    for n in args.workers:
+    order = [n for r in range(max(args.repeat, 1)) for n in (args.workers if r % 2 == 0 else args.workers[::-1])]
+    for k, n in enumerate(order):
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
-        res = run_sweep(spec, root / f"workers{n}", workers=n)
+        res = run_sweep(spec, root / f"run{k}-workers{n}", workers=n)
         wall = time.perf_counter() - t0
         table = read_table(res.out_dir / "cells.csv")
         work = sum({r["folder"]: r["cell_s"] or 0.0 for r in table}.values())
         cpu = sum({r["folder"]: r["cell_cpu_s"] or 0.0 for r in table}.values())
         rows.append((n, wall, res.n_run, len(res.failed), work, cpu / work if work else float("nan"), load))
-    base = rows[0][1]
+    import statistics
+
+    median = {n: statistics.median(r[1] for r in rows if r[0] == n) for n in args.workers}
+    base = median[args.workers[0]]
     print(f"\n{'workers':>7} {'wall s':>8} {'cells':>6} {'failed':>6} {'sum of cells s':>15} "
           f"{'cpu/wall':>9} {'speed-up':>9} {'load avg before':>16}")
     for n, wall, cells, failed, work, share, load in rows:
         print(f"{n:7d} {wall:8.1f} {cells:6d} {failed:6d} {work:15.1f} {share:9.2f} {base / wall:9.2f} {load:16.2f}")
+    print("\nmedian wall: " + ", ".join(f"{n} worker(s) {m:.1f} s (speed-up {base / m:.2f}x)"
+                                     for n, m in median.items()))
     print(f"\n{os.cpu_count()} cores. cpu/wall: the CPU time the cells got per second of their wall time (the "
           "cells are single-threaded: 1.0 is a core of their own; below it another job shared the cores)")
 

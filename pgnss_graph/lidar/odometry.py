@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Optional
 
 import gtsam
 import numpy as np
@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..datasets.ros_messages import unix_ns_to_gps
 from ..datasets.rosbag_source import PointCloudFrame
+from .budget import DEFAULT_MAX_POINTS, thin_frame
 from .degeneracy import RegistrationConstraint, scan_constraint
 
 log = logging.getLogger("pgnss_graph.lidar")
@@ -66,6 +67,9 @@ class OdometrySettings(BaseModel):
     # measured on the calibration canyon: every 2nd frame of 10 Hz raises fusion_fixed_lag's
     # zero-delay error from 0.89 to 1.22 m (smoothed 0.75 -> 1.10 m); 1 is the default
     every_nth_frame: int = Field(1, ge=1, description="register every n-th frame of the source (1: all)")
+    max_points_per_frame: Optional[int] = Field(
+        DEFAULT_MAX_POINTS, ge=1000, description="per-frame budget (lidar/budget.py): a denser frame keeps "
+        "every k-th column, every beam; the default is a 32-beam 1024-column frame; null: every point")
     deskew: bool = True
     min_points: int = 500
     max_gap_s: float = 0.5
@@ -300,8 +304,8 @@ class KissIcpOdometry:
     """KISS-ICP registering frames one by one as they arrive.
 
     ``register(frame, index)`` returns the deskewed points (float32, LiDAR frame, the input's
-    order) and the ring index of each (None when the frame has none), or None for a frame it
-    skips (the reason joins ``poses.skipped``)."""
+    order, after the per-frame budget ``max_points_per_frame``) and the ring index of each (None
+    when the frame has none), or None for a frame it skips (the reason joins ``poses.skipped``)."""
 
     def __init__(self, settings: OdometrySettings | None = None) -> None:
         from kiss_icp.config import load_config
@@ -324,6 +328,7 @@ class KissIcpOdometry:
         s = self.s
         if index % s.every_nth_frame:
             return None  # decimated by configuration, not a bad frame
+        fr = thin_frame(fr, s.max_points_per_frame)
         pts = np.asarray(fr.points, float)
         ok = np.isfinite(pts).all(axis=1)
         rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)

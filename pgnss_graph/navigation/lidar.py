@@ -29,6 +29,7 @@ import gtsam
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from ..lidar.budget import thin_frame
 from ..lidar.features import FeatureSettings, Features, extract_features
 from ..lidar.odometry import FramePoses, KissIcpOdometry, OdometrySettings, RelativePose, relative_pose
 from .events import LidarEvent
@@ -155,7 +156,8 @@ class LiveLidar(_LidarBase):
         return self.poses.skipped
 
     def on_frame(self, ev: LidarEvent) -> None:
-        fr = ev.frame
+        # the budget before anything: odometry, walls and the match's scan see the same points
+        fr = thin_frame(ev.frame, self.s.max_points_per_frame)
         if self._odo is not None:
             got = self._odo.register(fr, ev.index)
             if got is None:

@@ -157,7 +157,9 @@ def test_unusable_frames_are_skipped_with_a_logged_reason(caplog):
 def kitti6():
     folder = data_path("kitti-6-frames")
     frames = list(iter_kitti_bins(folder))
-    fp = run_kiss_icp(frames, OdometrySettings(deskew=False))
+    # KISS-ICP itself on the full 64-beam frames (the per-frame budget is measured against the
+    # truth in tests/lidar/test_scan_pairs.py)
+    fp = run_kiss_icp(frames, OdometrySettings(deskew=False, max_points_per_frame=None))
     steps = [np.linalg.inv(fp.T_odom_lidar[i - 1]) @ fp.T_odom_lidar[i] for i in range(1, len(fp))]
     return frames, fp, steps
 

@@ -106,3 +106,21 @@ def test_true_error_against_the_predicted_feature_ellipsoid(kitti00, pair):
           f"d2 = {d2:.2f}, chi2(3) 95 % = {q:.2f}, d2 / q = {d2 / q:.2f} "
           f"({'inside' if d2 <= q else 'outside'} the 95 % ellipsoid)")
     assert np.isfinite(d2) and d2 >= 0 and np.isfinite(d2 / q)
+
+
+@pytest.mark.parametrize("pair", PAIRS)
+def test_the_frame_budget_costs_little_on_real_64_beam_frames(kitti00, pair):
+    """KISS-ICP on the HDL-64 pairs with the default per-frame budget (32,768 points: every 4th
+    return of these ~120,000-point frames, lidar/budget.py) and without: both within the
+    pair test's bounds against the ground truth, and the budget costs at most 2 cm."""
+    _, _, frames, truth = kitti00
+    i, j = pair
+    errs = {}
+    for name, budget in (("full", None), ("budget", OdometrySettings().max_points_per_frame)):
+        fp = run_kiss_icp([frames[i], frames[j]], OdometrySettings(deskew=False, max_points_per_frame=budget))
+        e_t, e_r = _errors(np.linalg.inv(fp.T_odom_lidar[0]) @ fp.T_odom_lidar[1], truth[pair])
+        errs[name] = (float(np.linalg.norm(e_t)), e_r)
+        print(f"{i}->{j} KISS-ICP {name}: {len(frames[j].points)} points, error {100 * errs[name][0]:.2f} cm, "
+              f"{errs[name][1]:.4f} deg")
+        assert errs[name][0] < 0.05 and errs[name][1] < 0.2
+    assert errs["budget"][0] <= errs["full"][0] + 0.02

@@ -1,0 +1,8 @@
+# Scenario family (issue 17): every main method on family_supertall.yaml, a test city (never tuned on).
+name: family_supertall
+dataset:
+  kind: simulated
+  scenario: family_supertall.yaml
+methods: [wls, wls_nc, fgo_batch, fgo_fixed_lag, fusion_batch, fusion_fixed_lag, ukf]
+graph:
+  lag_s: 20.0

@@ -1,0 +1,66 @@
+"""A per-frame point budget: thin a dense LiDAR's frame to what the front end holds at 10 Hz.
+
+The front end's cost (KISS-ICP, its point-to-plane information, wall detection, the scan the
+city-model match uses) grows with the points of a frame. Its defaults were chosen on a 32-beam,
+1024-column sensor; a 64- or 128-beam sensor gives two or four times the points for the same
+walls. The rule (``thin_frame``):
+
+- a frame with at most ``max_points`` returns is kept whole;
+- a denser one keeps every k-th *column* (azimuth step), k = ceil(n / max_points). Every beam is
+  kept, so the vertical resolution that sees wall tops is the sensor's own; what remains is the
+  frame the same sensor gives in a lower horizontal-resolution mode (as Ouster's 2048 / 1024 /
+  512 modes). Columns are azimuth bins of the sensor's own step, estimated from the frame as
+  2 pi n_beams / n_returns when it has a ``ring`` field (n_beams: its rings);
+- without a ring field, every k-th return in the frame's order (a spinning sensor's driver
+  writes a column or a ring at a time; either way the thinning is uniform in azimuth).
+
+Range limits are the odometry's (``OdometrySettings.min_range_m`` / ``max_range_m``), applied
+before the budget. Written here because neither KISS-ICP nor Open3D thins by sensor column
+(their voxel filters do not bound the count, and cost as much as what they save on the
+frames this is for).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..datasets.rosbag_source import PointCloudFrame
+
+#: a 32-beam, 1024-column frame: the sensor the front end's defaults were chosen on
+DEFAULT_MAX_POINTS = 32 * 1024
+
+
+def column_stride(n_points: int, max_points: int | None) -> int:
+    """k of the module docstring (1: keep the frame whole)."""
+    if max_points is None or max_points <= 0 or n_points <= max_points:
+        return 1
+    return int(np.ceil(n_points / max_points))
+
+
+def thin_indices(points: np.ndarray, ring: np.ndarray | None, max_points: int | None) -> np.ndarray | None:
+    """Indices of the returns kept (None: all of them). ``points`` (n, 3) in the sensor frame."""
+    n = len(points)
+    k = column_stride(n, max_points)
+    if k == 1:
+        return None
+    if ring is None:
+        return np.arange(0, n, k)
+    n_beams = max(int(np.unique(ring).size), 1)
+    cols = max(n // n_beams, 1)
+    az = np.arctan2(points[:, 1], points[:, 0])
+    col = np.floor((az + np.pi) / (2 * np.pi) * cols).astype(np.int64)
+    keep = np.nonzero(col % k == 0)[0]
+    return keep
+
+
+def thin_frame(fr: PointCloudFrame, max_points: int | None) -> PointCloudFrame:
+    """The frame within the budget (the same object when it already is)."""
+    names = fr.fields.dtype.names or ()
+    ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
+    idx = thin_indices(np.asarray(fr.points, float), ring, max_points)
+    if idx is None:
+        return fr
+    return dataclasses.replace(fr, points=fr.points[idx], time_s=None if fr.time_s is None else fr.time_s[idx],
+                               fields=fr.fields[idx] if len(fr.fields) == len(fr.points) else fr.fields)

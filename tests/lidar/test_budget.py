@@ -1,0 +1,66 @@
+"""The per-frame point budget against explicit range images."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pgnss_graph.datasets.rosbag_source import PointCloudFrame
+from pgnss_graph.lidar.budget import DEFAULT_MAX_POINTS, column_stride, thin_frame, thin_indices
+
+
+def _frame(n_beams: int, n_cols: int, ring_field: bool = True, drop_share: float = 0.0) -> PointCloudFrame:
+    """A spinning sensor's frame: a cylinder wall 20 m away, column-major as drivers write it."""
+    rng = np.random.default_rng(0)
+    az = -np.pi + (np.arange(n_cols) + 0.5) * 2 * np.pi / n_cols
+    el = np.deg2rad(np.linspace(-22.5, 22.5, n_beams))
+    A, E = np.meshgrid(az, el, indexing="ij")  # (cols, beams)
+    pts = np.stack([20 * np.cos(A), 20 * np.sin(A), 20 * np.tan(E)], -1).reshape(-1, 3)
+    ring = np.broadcast_to(np.arange(n_beams), A.shape).reshape(-1)
+    t = np.broadcast_to(np.arange(n_cols)[:, None] * 0.1 / n_cols, A.shape).reshape(-1)
+    keep = rng.uniform(size=len(pts)) >= drop_share  # returns lost to the sky
+    dt = [("x", "f4"), ("y", "f4"), ("z", "f4")] + ([("ring", "u2")] if ring_field else [])
+    f = np.zeros(int(keep.sum()), dt)
+    f["x"], f["y"], f["z"] = pts[keep].T
+    if ring_field:
+        f["ring"] = ring[keep]
+    return PointCloudFrame(0, pts[keep], t[keep], f)
+
+
+def test_frames_within_the_budget_are_kept_whole():
+    fr = _frame(32, 1024)
+    assert len(fr.points) == DEFAULT_MAX_POINTS and thin_frame(fr, DEFAULT_MAX_POINTS) is fr
+    assert thin_frame(_frame(64, 1024), None).points.shape == (65536, 3)
+
+
+@pytest.mark.parametrize("beams, cols, k", [(64, 1024, 2), (128, 1024, 4), (64, 2048, 4), (128, 2048, 8)])
+def test_dense_frames_keep_every_beam_and_every_kth_column(beams, cols, k):
+    fr = _frame(beams, cols)
+    assert column_stride(len(fr.points), DEFAULT_MAX_POINTS) == k
+    out = thin_frame(fr, DEFAULT_MAX_POINTS)
+    assert len(out.points) == beams * cols // k <= DEFAULT_MAX_POINTS
+    assert set(out.fields["ring"].tolist()) == set(range(beams))  # the vertical resolution is the sensor's
+    az = np.unique(np.round(np.arctan2(out.points[:, 1], out.points[:, 0]), 9))
+    step = np.diff(az)
+    assert step == pytest.approx(np.full(step.size, 2 * np.pi * k / cols), rel=1e-6)  # uniform in azimuth
+    # per-point times and fields follow their points
+    i = thin_indices(fr.points, np.asarray(fr.fields["ring"]), DEFAULT_MAX_POINTS)
+    assert np.array_equal(out.time_s, fr.time_s[i]) and np.array_equal(out.fields, fr.fields[i])
+
+
+def test_lost_returns_do_not_shift_the_columns():
+    """A quarter of the returns missing (sky): the column width is estimated from the returns
+    (2 pi beams / returns), so the bins are wider than the sensor's, but 1/k of the returns and
+    every beam are still kept."""
+    fr = _frame(128, 1024, drop_share=0.25)
+    out = thin_frame(fr, DEFAULT_MAX_POINTS)
+    assert len(out.points) <= DEFAULT_MAX_POINTS * 1.05
+    assert len(out.points) == pytest.approx(len(fr.points) / column_stride(len(fr.points), DEFAULT_MAX_POINTS),
+                                            rel=0.05)
+    assert set(out.fields["ring"].tolist()) == set(range(128))
+
+
+def test_without_a_ring_field_every_kth_return():
+    fr = _frame(64, 1024, ring_field=False)
+    out = thin_frame(fr, DEFAULT_MAX_POINTS)
+    assert np.array_equal(out.points, fr.points[::2])
