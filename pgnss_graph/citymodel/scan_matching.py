@@ -71,6 +71,12 @@ class MatchSettings(BaseModel):
     # off). 0.25 keeps 97 % of the correct matches (error < 2 m) of the calibration canyon
     # (physics: current; 2.5 % quantile 0.25).
     min_wall_fitness: float = 0.25
+    # A search (start-up, or lost) keeps the best of tens of starts, so its best wrong alignment
+    # is likelier to pass the tracking gate: on three sweep cities searches 50 m wide accepted
+    # facades 25-77 m off at 0.26-0.29, the true alignment there gave 0.33-0.42. A search's match
+    # must reach the 25 % quantile of the correct matches (error < 2 m) of the calibration canyon
+    # (physics: current; 10 % 0.28, median 0.36); a failed search is retried 5 epochs later.
+    min_search_wall_fitness: float = 0.32
     max_rmse_ratio: float = 0.65  # inlier RMSE / final correspondence distance
     max_jump_m: float = 8.0
     feature_inlier_m: float = 0.4

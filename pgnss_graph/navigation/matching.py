@@ -227,6 +227,9 @@ class CityModelMatcher:
             if best is None or (m.ok, m.wall_fitness) > (best.ok, best.wall_fitness):
                 best = m
         m = best
+        if search_m > 0 and m.ok and m.wall_fitness < s.min_search_wall_fitness:
+            m.ok, m.reason = False, (f"search: wall fitness {m.wall_fitness:.2f} < {s.min_search_wall_fitness} "
+                                     "(a search's gate)")
         T_map_body = m.T_map_lidar @ np.linalg.inv(d_ep_fr) @ np.linalg.inv(self.T_body_lidar)
         cov = self.cov_model.covariance(m.info_map) if m.n_features else np.full((3, 3), np.inf)
         ok, reason = m.ok, m.reason

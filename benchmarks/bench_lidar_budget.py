@@ -1,0 +1,137 @@
+"""Per-frame LiDAR budget benchmark (issue 17): the front end on a dense LiDAR with and without
+the per-frame point budget (``lidar/budget.py``), time and accuracy, on one core.
+
+The data set: a scenario of the family (default ``family_midtown``: 64 beams, 1024 columns),
+cut to ``--seconds`` and simulated once (cached). For each budget (none, then the default
+32,768 points) the navigator's live LiDAR runs over the same frames:
+
+- odometry: KISS-ICP (deskewed) and its point-to-plane information, per frame;
+- perception frame: wall detection, features and the match's scan grid of the frame
+  (``LiveLidar.at_epoch``), per frame;
+- front end = odometry + perception frame (the issue's bound: <= 100 ms median);
+- one scan-to-model match per ``--match-every`` frames from the true pose moved 2 m
+  (bound: <= 150 ms median);
+- accuracy against the truth: the per-frame relative translation error of the odometry, and the
+  match's horizontal error.
+
+The baseline, measured in the same run, is the run without a budget; ratios are against it.
+
+Usage:  OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_lidar_budget.py [--scenario NAME] [--seconds S]
+            [--frames N] [--match-every K]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _pose_at(tum: np.ndarray, t: float) -> np.ndarray:
+    """(4, 4) true body pose in ENU at time t (nearest truth sample; the truth is at 100 Hz)."""
+    from scipy.spatial.transform import Rotation
+
+    j = int(np.argmin(np.abs(tum[:, 0] - t)))
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(tum[j, 4:8]).as_matrix()
+    T[:3, 3] = tum[j, 1:4]
+    return T
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenario", default="family_midtown")
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--frames", type=int, default=150)
+    ap.add_argument("--match-every", type=int, default=10)
+    a = ap.parse_args()
+
+    import gtsam
+
+    import pgnss_graph as pg
+    from pgnss_graph.config import RunConfig
+    from pgnss_graph.lidar.budget import DEFAULT_MAX_POINTS
+    from pgnss_graph.lidar.odometry import OdometrySettings
+    from pgnss_graph.navigation.lidar import LidarProducts, LiveLidar
+    from pgnss_graph.navigation.matching import CityModelMatcher
+    from pgnss_graph.perception.segmentation import SegmentationConfig
+    from pgnss_graph.perception.surfaces import SurfaceConfig
+    from pgnss_graph.pipeline.dataset import cache_dir
+    from pgnss_graph.sim.scenario import builtin_or_path, load_scenario, scenario_to_yaml
+
+    sc = load_scenario(builtin_or_path(a.scenario))
+    sc.vehicle.duration_s = a.seconds
+    folder = cache_dir() / "bench"
+    folder.mkdir(parents=True, exist_ok=True)
+    sc_file = folder / f"{sc.name}-{a.seconds:g}s.yaml"
+    sc_file.write_text(scenario_to_yaml(sc))
+    cfg = RunConfig.model_validate({"name": sc_file.stem, "dataset": {"kind": "simulated", "scenario": str(sc_file)},
+                                    "methods": []})
+    t0 = time.perf_counter()
+    ds = pg.load_dataset(cfg)
+    events = []
+    for ev in ds.data.lidar_events():
+        events.append(ev)
+        if len(events) >= a.frames:
+            break
+    n_pts = np.mean([len(e.frame.points) for e in events])
+    print(f"{sc.name}: {sc.lidar.n_beams} beams x {sc.lidar.columns} columns, {len(events)} frames of "
+          f"{n_pts:.0f} points (data set ready in {time.perf_counter() - t0:.0f} s)")
+    tum = np.loadtxt(Path(ds.data.sim_dir) / "truth.tum")
+    T_bl = ds.data.T_body_lidar
+    matcher = CityModelMatcher(ds.footprints, T_bl)
+
+    rows = []
+    for name, budget in (("no budget (baseline)", None), (f"budget {DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS)):
+        live = LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget), LidarProducts(walls=True, scan=True),
+                         perception_configs=(SegmentationConfig(), SurfaceConfig()))
+        odo_s, per_s, match_s, match_err, pts = [], [], [], [], []
+        for i, ev in enumerate(events):
+            t1 = time.perf_counter()
+            live.on_frame(ev)
+            t2 = time.perf_counter()
+            le = live.at_epoch(ev.t_s)
+            t3 = time.perf_counter()
+            if le is None:
+                continue
+            odo_s.append(t2 - t1)
+            per_s.append(t3 - t2)
+            pts.append(len(live._latest[4]))
+            if i % a.match_every == 0:
+                T_true = _pose_at(tum, le.t_ref_s)
+                guess = T_true.copy()
+                guess[:2, 3] += [1.5, -1.3]  # 2 m off, as a prediction is
+                t4 = time.perf_counter()
+                pm = matcher.match(i, le, np.eye(4), gtsam.Pose3(guess))
+                match_s.append(time.perf_counter() - t4)
+                if pm is not None and pm.ok:
+                    match_err.append(float(np.linalg.norm(pm.p_body_enu_m[:2] - T_true[:2, 3])))
+        # odometry accuracy: consecutive registered frames against the truth
+        P = live.poses.T_odom_lidar
+        ts = live.poses.t_s
+        errs = []
+        for k in range(1, len(ts)):
+            est = np.linalg.inv(P[k - 1]) @ P[k]
+            tru = np.linalg.inv(_pose_at(tum, ts[k - 1]) @ T_bl) @ (_pose_at(tum, ts[k]) @ T_bl)
+            errs.append(float(np.linalg.norm((np.linalg.inv(tru) @ est)[:3, 3])))
+        errs = np.array(errs)
+        front = np.array(odo_s) + np.array(per_s)
+        rows.append((name, float(np.mean(pts)), 1e3 * np.median(odo_s), 1e3 * np.median(per_s), 1e3 * np.median(front),
+                     1e3 * np.median(match_s) if match_s else float("nan"), 100 * np.median(errs),
+                     100 * np.percentile(errs, 95), float(np.median(match_err)) if match_err else float("nan"),
+                     f"{len(match_err)}/{len(match_s)}"))
+    base = rows[0]
+    print(f"\n{'':28s} {'points':>7s} {'odometry':>9s} {'percept.':>9s} {'front end':>10s} {'ratio':>6s} "
+          f"{'match':>7s} {'ratio':>6s} {'odo err':>8s} {'p95':>6s} {'match err':>9s} {'accepted':>8s}")
+    print(f"{'':28s} {'':>7s} {'ms':>9s} {'ms':>9s} {'ms':>10s} {'':>6s} {'ms':>7s} {'':>6s} {'cm':>8s} {'cm':>6s} "
+          f"{'m':>9s}")
+    for r in rows:
+        print(f"{r[0]:28s} {r[1]:7.0f} {r[2]:9.1f} {r[3]:9.1f} {r[4]:10.1f} {r[4] / base[4]:6.2f} {r[5]:7.1f} "
+              f"{r[5] / base[5]:6.2f} {r[6]:8.2f} {r[7]:6.2f} {r[8]:9.2f} {r[9]:>8s}")
+    print("\nmedians over frames, one core; bounds (issue 17): front end <= 100 ms, match <= 150 ms")
+
+
+if __name__ == "__main__":
+    main()
