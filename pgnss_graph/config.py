@@ -258,10 +258,7 @@ class NavigatorOptions(_Model):
 
     init_sigma_h_m: float = Field(20.0, gt=0)
     search_m: float = Field(12.0, ge=0)
-    # 2.5 x init_sigma_h_m: the start-up search covers the first fix's stated uncertainty (24 m
-    # left a 33-39 m start-up error out of reach on two of eight sweep cities, and the search
-    # then locked on a wrong facade alignment 25-34 m off, for the whole drive)
-    max_search_m: float = Field(50.0, ge=0)
+    max_search_m: float = Field(24.0, ge=0)
     lost_after: int = Field(5, ge=1)
     ahrs_attitude: bool = True
     covariance: bool = True

@@ -71,31 +71,16 @@ class MatchSettings(BaseModel):
     # off). 0.25 keeps 97 % of the correct matches (error < 2 m) of the calibration canyon
     # (physics: current; 2.5 % quantile 0.25).
     min_wall_fitness: float = 0.25
-    # A search (start-up, or lost) keeps the best of tens of starts, so its best wrong alignment
-    # is likelier to pass the tracking gate: on three sweep cities searches 50 m wide accepted
-    # facades 25-77 m off at 0.26-0.29, the true alignment there gave 0.33-0.42. A search's match
-    # must reach the 25 % quantile of the correct matches (error < 2 m) of the calibration canyon
-    # (physics: current; 10 % 0.28, median 0.36); a failed search is retried 5 epochs later.
-    min_search_wall_fitness: float = 0.32
     max_rmse_ratio: float = 0.65  # inlier RMSE / final correspondence distance
     max_jump_m: float = 8.0
     feature_inlier_m: float = 0.4
     min_features: int = 30
     max_sigma_m: float = 3.0
-    # A search for the start screens ICP starts this far apart (``ModelCloud.screen_offsets``):
-    # the farthest point from a start of the grid, step / sqrt(2), stays within the coarse
-    # level's first correspondence distance (4 m). Measured on the short drive's UKF start: 8 m
-    # steps miss the basin (14.2 m mean), 5.5 and 4 m find it (7.0 m). Each start takes
-    # ``screen_iterations`` translation-only point-to-plane steps of ``screen_points`` scan
-    # points against one k-d tree of the model; the ``search_keep`` best, at least
-    # ``search_separation_m`` apart (one ICP basin), then run in full. Open3D's coarse ICP per
-    # start, which this replaced, took 32 s for a 50 m radius (the target's tree rebuilt each time).
+    # starts of a search this far apart: the farthest point from a start of the grid, step / sqrt(2),
+    # stays within the coarse level's first correspondence distance (4 m). Measured on the short
+    # drive's UKF start: 8 m steps miss the basin (14.2 m mean), 5.5 and 4 m find it (7.0 m).
     search_step_m: float = 5.5
-    search_keep: int = 4
-    search_separation_m: float = 4.0
-    screen_points: int = 500
-    screen_iterations: int = 3
-    screen_model_stride: int = 2
+    search_keep: int = 4  # starts of a search that run in full after the coarse screen
 
 
 @dataclass
@@ -136,7 +121,6 @@ class ModelCloud:
             gp, gn = _sample_ground(footprints, self.s.ground_spacing_m, pad_m=self.s.radius_m)
             pts = np.vstack([pts, gp])
             nrm = np.vstack([nrm, gn])
-        self.n_wall = len(pts)  # the first n_wall points are wall samples, the rest ground
         self.points = pts
         self.normals = nrm
         self.ground = GroundModel(footprints) if self.s.ground and footprints else None
@@ -151,59 +135,6 @@ class ModelCloud:
             return 0.0
         d, _ = self._wall_tree.query(pts_map_m, k=1, distance_upper_bound=dist_m)
         return float(np.mean(np.isfinite(d)))
-
-    def screen_offsets(self, scan_lidar_m: np.ndarray, T_map_lidar_guess: np.ndarray, radius_m: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
-        """Starts for a search within ``radius_m`` of the guess, best first: from every offset of
-        a ``search_step_m`` grid, a few point-to-plane ICP steps of the translation alone on a
-        subsample of the scan (``screen_points``) against the model near the guess (one k-d
-        tree for all starts), scored by the wall fitness at the coarse level's middle
-        correspondence distance. Returns the converged horizontal offsets (m, 2) and their
-        scores (m,).
-        """
-        s = self.s
-        step = max(float(s.search_step_m), 0.5)
-        g = step * np.arange(-np.floor(radius_m / step), np.floor(radius_m / step) + 1)
-        ox, oy = np.meshgrid(g, g)
-        off = np.column_stack([ox.ravel(), oy.ravel()])
-        off = off[np.hypot(off[:, 0], off[:, 1]) <= radius_m + 1e-9]
-        T = np.asarray(T_map_lidar_guess, float)
-        pts = np.asarray(scan_lidar_m, float)
-        pts = pts[np.isfinite(pts).all(axis=1)]
-        idx = self.near(T[:3, 3], s.radius_m + radius_m)
-        if len(pts) < 100 or idx.size < 1000:
-            return off, np.zeros(len(off))
-        if self.ground is not None:
-            T = _level_on_ground(T, pts, float(self.ground.height_m(T[:2, 3])[0]))
-        sub = pts[:: max(len(pts) // max(s.screen_points, 1), 1)]
-        src = sub @ T[:3, :3].T + T[:3, 3]
-        # every other model sample (1.5 m on walls) is enough for a 4 m reach and halves the tree
-        idx = idx[:: s.screen_model_stride]
-        P, N = self.points[idx], self.normals[idx]
-        wall = idx < self.n_wall
-        tree = cKDTree(P)
-        reach, final = s.max_correspondence_m[0], s.max_correspondence_m[min(1, len(s.max_correspondence_m) - 1)]
-        k_tukey = max(s.tukey_k_m, 0.5 * reach)
-        out, score = np.zeros_like(off), np.zeros(len(off))
-        for i, o in enumerate(off):
-            t = np.array([o[0], o[1], 0.0])
-            for _ in range(s.screen_iterations):
-                d, nn = tree.query(src + t, distance_upper_bound=reach)
-                ok = np.isfinite(d)
-                if ok.sum() < 10:
-                    break
-                n_ = N[nn[ok]]
-                r = np.einsum("ij,ij->i", src[ok] + t - P[nn[ok]], n_)
-                w = np.where(np.abs(r) < k_tukey, (1 - (r / k_tukey) ** 2) ** 2, 0.0)
-                A = n_ * w[:, None]
-                H = A.T @ n_ + 1e-6 * np.eye(3)
-                t = t - np.linalg.solve(H, A.T @ r)
-            d, nn = tree.query(src + t, distance_upper_bound=final)
-            ok = np.isfinite(d)
-            out[i] = t[:2]
-            score[i] = float(np.mean(ok & wall[np.where(ok, nn, 0)]))
-        order = np.argsort(-score, kind="stable")
-        return out[order], score[order]
 
     def near(self, xy: np.ndarray, radius_m: float) -> np.ndarray:
         if self._tree is None:

@@ -187,11 +187,10 @@ class CityModelMatcher:
     def match(self, k: int, le: LidarEpoch, d_ep_fr: np.ndarray, T_enu_body_guess: gtsam.Pose3,
               search_m: float = 0.0, free_enu: np.ndarray | None = None) -> PriorMatch | None:
         """Match at epoch k. ``d_ep_fr``: (4, 4) LiDAR motion from the epoch to the frame time.
-        ``search_m`` > 0 (no recent prior: start-up, or lost) also starts ICP from the
-        ``search_keep`` best horizontal offsets within that radius (Shetty & Gao, Fig. 5), screened
-        on a dense grid by the scan's wall points against the model's walls
-        (``ModelCloud.screen_offsets``), one per ICP basin; the gated match with the highest wall
-        fitness is kept; the jump gate grows by the radius.
+        ``search_m`` > 0 (no recent prior: start-up, or lost) also starts ICP from a grid of
+        horizontal offsets within that radius (Shetty & Gao, Fig. 5), screened by the coarsest
+        level alone; the ``search_keep`` starts fitting the walls best there run in full, and the
+        gated match with the highest wall fitness is kept; the jump gate grows by the radius.
         ``free_enu``: (3, f) ENU directions the scan does not constrain (:func:`scan_free_directions`):
         the match keeps the guess along them, before its jump is gated."""
         if le is None or le.scan_m is None:
@@ -201,12 +200,17 @@ class CityModelMatcher:
         s = self.model.s
         offsets = [np.zeros(2)]
         if search_m > 0:
-            cand, _ = self.model.screen_offsets(le.scan_m, G, search_m)
-            for off in cand:  # the best, one per ICP basin
-                if len(offsets) > s.search_keep:
-                    break
-                if all(np.hypot(*(off - o)) >= s.search_separation_m for o in offsets):
-                    offsets.append(off)
+            step = max(s.search_step_m, 1.0)
+            g = step * np.arange(-np.floor(search_m / step), np.floor(search_m / step) + 1)  # centred on 0
+            offsets += [np.array([a, b]) for a in g for b in g if 0 < np.hypot(a, b) <= search_m + 1e-9]
+            if len(offsets) > s.search_keep:
+                coarse = []
+                for off in offsets:
+                    G_try = G.copy()
+                    G_try[:2, 3] += off
+                    coarse.append(match_scan(self.model, le.scan_m, G_try, None, None,
+                                             levels=s.max_correspondence_m[:1]).wall_fitness)
+                offsets = [offsets[i] for i in np.argsort(coarse)[::-1][: s.search_keep]]
         U = None if free_enu is None or np.asarray(free_enu).shape[1] == 0 else np.asarray(free_enu, float)
         best = None
         for off in offsets:
@@ -227,9 +231,6 @@ class CityModelMatcher:
             if best is None or (m.ok, m.wall_fitness) > (best.ok, best.wall_fitness):
                 best = m
         m = best
-        if search_m > 0 and m.ok and m.wall_fitness < s.min_search_wall_fitness:
-            m.ok, m.reason = False, (f"search: wall fitness {m.wall_fitness:.2f} < {s.min_search_wall_fitness} "
-                                     "(a search's gate)")
         T_map_body = m.T_map_lidar @ np.linalg.inv(d_ep_fr) @ np.linalg.inv(self.T_body_lidar)
         cov = self.cov_model.covariance(m.info_map) if m.n_features else np.full((3, 3), np.inf)
         ok, reason = m.ok, m.reason

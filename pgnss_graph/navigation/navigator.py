@@ -273,9 +273,7 @@ class Navigator:
             if d_ep_fr is not None:
                 # lost: no accepted match for a while; a failed search waits as long again
                 lost = k - self._last_prior > self.s.lost_after and k - self._last_search > self.s.lost_after
-                # the shadow fix moves the search's centre, not its reach: its stated sigma is not
-                # calibrated (11 m stated, 39 m off at the start of a kept-aside short drive)
-                sig = max(sigma_h, dec.shadow.sigma_h_m) if dec.shadow is not None else sigma_h
+                sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
                 search = float(np.clip(2.5 * sig, self.s.search_m, self.s.max_search_m)) if lost else 0.0
                 pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, guess, self.platform.T_body_lidar,
                                  self.s.fusion.odometry, search)
