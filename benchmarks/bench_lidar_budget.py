@@ -1,7 +1,8 @@
 """Per-frame LiDAR budget benchmark (issue 17): the front end on a dense LiDAR with and without
 the per-frame point budget (``lidar/budget.py``), time and accuracy, on one core.
 
-The data set: a scenario of the family (default ``family_midtown``: 64 beams, 1024 columns),
+The data set: a scenario of the family (default ``family_supertall``: 64 beams over +-22.5 deg,
+1024 columns),
 cut to ``--seconds`` and simulated once (cached). For each budget (none, then the default
 32,768 points) the navigator's live LiDAR runs over the same frames:
 
@@ -30,19 +31,21 @@ import numpy as np
 
 
 def _pose_at(tum: np.ndarray, t: float) -> np.ndarray:
-    """(4, 4) true body pose in ENU at time t (nearest truth sample; the truth is at 100 Hz)."""
-    from scipy.spatial.transform import Rotation
+    """(4, 4) true body pose in ENU at time t, interpolated (the truth is at the LiDAR's 10 Hz
+    and a frame's reference time is mid-sweep: the nearest sample is 5 cm of time away)."""
+    from scipy.spatial.transform import Rotation, Slerp
 
-    j = int(np.argmin(np.abs(tum[:, 0] - t)))
+    j = int(np.clip(np.searchsorted(tum[:, 0], t) - 1, 0, len(tum) - 2))
+    a = float(np.clip((t - tum[j, 0]) / (tum[j + 1, 0] - tum[j, 0]), 0.0, 1.0))
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(tum[j, 4:8]).as_matrix()
-    T[:3, 3] = tum[j, 1:4]
+    T[:3, :3] = Slerp([0.0, 1.0], Rotation.from_quat(tum[j:j + 2, 4:8]))([a]).as_matrix()[0]
+    T[:3, 3] = (1 - a) * tum[j, 1:4] + a * tum[j + 1, 1:4]
     return T
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--scenario", default="family_midtown")
+    ap.add_argument("--scenario", default="family_supertall")
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--match-every", type=int, default=10)
