@@ -53,7 +53,9 @@ Corrections:
   prediction *is* :func:`~pgnss_graph.factors.double_difference.dd_error` on each sigma point's
   pose (exact ranges with the Sagnac term, lever arm) and the covariance
   :func:`~pgnss_graph.factors.double_difference.dd_covariance` (the epoch's ``sd_sigma_m``
-  already contains the base variance). The graph (:mod:`.gnss_graph`) carries the same
+  already contains the base variance; both take the graph's ``pseudorange_variance``: Herrera's
+  elevation + C/N0 model by default, Shetty & Gao's SNR form of their eqs. 20-21 with ``snr``,
+  which real double differences fit less well: README, ``pgnss dd-consistency``). The graph (:mod:`.gnss_graph`) carries the same
   information as single differences with a free clock difference; eliminating that clock is
   exactly this DD, whichever satellite is the reference (the update is invariant to the choice).
 - Undifferenced pseudoranges (no base): the receiver clock is **eliminated by differencing
