@@ -55,9 +55,10 @@ Corrections:
   :func:`~pgnss_graph.factors.double_difference.dd_covariance` (the epoch's ``sd_sigma_m``
   already contains the base variance; both take the graph's ``pseudorange_variance``: Herrera's
   elevation + C/N0 model by default, Shetty & Gao's SNR form of their eqs. 20-21 with ``snr``,
-  which real double differences fit less well: README, ``pgnss dd-consistency``). The graph (:mod:`.gnss_graph`) carries the same
-  information as single differences with a free clock difference; eliminating that clock is
-  exactly this DD, whichever satellite is the reference (the update is invariant to the choice).
+  which real double differences fit less well: README, ``pgnss dd-consistency``). The graph
+  (:mod:`.gnss_graph`) carries the same information as single differences with a free clock
+  difference; eliminating that clock is exactly this DD, whichever satellite is the reference
+  (the update is invariant to the choice).
 - Undifferenced pseudoranges (no base): the receiver clock is **eliminated by differencing
   between the satellites of each constellation** (same operator, same functions, with the
   pseudoranges in place of the single differences). That is the same information as one free
