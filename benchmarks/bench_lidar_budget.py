@@ -133,7 +133,11 @@ def main() -> None:
     for r in rows:
         print(f"{r[0]:28s} {r[1]:7.0f} {r[2]:9.1f} {r[3]:9.1f} {r[4]:10.1f} {r[4] / base[4]:6.2f} {r[5]:7.1f} "
               f"{r[5] / base[5]:6.2f} {r[6]:8.2f} {r[7]:6.2f} {r[8]:9.2f} {r[9]:>8s}")
+    per_epoch = max(int(round(sc.lidar.rate_hz / sc.gnss.rate_hz)), 1)
     print("\nmedians over frames, one core; bounds (issue 17): front end <= 100 ms, match <= 150 ms")
+    print(f"the navigator runs the perception frame and the match once per GNSS epoch (1 in {per_epoch} frames): "
+          "amortised per frame " + ", ".join(f"{r[0]} {r[2] + (r[3] + r[5]) / per_epoch:.1f} ms" for r in rows)
+          + f" (10 Hz needs <= {1e3 / sc.lidar.rate_hz:.0f} ms)")
 
 
 if __name__ == "__main__":
