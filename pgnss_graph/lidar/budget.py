@@ -14,10 +14,9 @@ walls. The rule (``thin_frame``):
 - without a ring field, every k-th return in the frame's order (a spinning sensor's driver
   writes a column or a ring at a time; either way the thinning is uniform in azimuth).
 
-Range limits are the odometry's (``OdometrySettings.min_range_m`` / ``max_range_m``), applied
-before the budget. Written here because neither KISS-ICP nor Open3D thins by sensor column
-(their voxel filters do not bound the count, and cost as much as what they save on the
-frames this is for).
+The budget counts a frame's returns as they come, before the odometry's range limits
+(``OdometrySettings.min_range_m`` / ``max_range_m``). Written here because neither KISS-ICP nor
+Open3D thins by sensor column (their voxel filters do not bound the count).
 """
 
 from __future__ import annotations
