@@ -89,24 +89,24 @@ def fit_epoch(ep: SdEpoch, iterations: int = 6) -> EpochFit:
     if n - 3 - k < 1 or not np.isfinite(ep.x0_ecef_m).all():
         return EpochFit(False)
     sys_col = np.searchsorted(systems, ep.system[ok])
-    x = np.concatenate([np.asarray(ep.x0_ecef_m, float), np.zeros(k)])
-    wsqrt = 1.0 / np.sqrt(var)
-    for _ in range(iterations):
+
+    def linearise(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals (n,) and Jacobian (n, 3 + k) at state x (position, clocks)."""
         rng, los = geometric_range_m(sats, x[:3])
-        pred = rng - C_M_S * clk + x[3 + sys_col]
         H = np.zeros((n, 3 + k))
         H[:, :3] = -los
         H[np.arange(n), 3 + sys_col] = 1.0
-        r = sd - pred
+        return sd - (rng - C_M_S * clk + x[3 + sys_col]), H
+
+    x = np.concatenate([np.asarray(ep.x0_ecef_m, float), np.zeros(k)])
+    wsqrt = 1.0 / np.sqrt(var)
+    for _ in range(iterations):
+        r, H = linearise(x)
         dx, *_ = np.linalg.lstsq(H * wsqrt[:, None], r * wsqrt, rcond=None)
         x += dx
         if np.linalg.norm(dx[:3]) < 1e-4:
             break
-    rng, los = geometric_range_m(sats, x[:3])
-    r = sd - (rng - C_M_S * clk + x[3 + sys_col])
-    H = np.zeros((n, 3 + k))
-    H[:, :3] = -los
-    H[np.arange(n), 3 + sys_col] = 1.0
+    r, H = linearise(x)
     N = H.T @ (H / var[:, None])
     sign, logdet_n = np.linalg.slogdet(N)
     if sign <= 0 or not np.isfinite(logdet_n):
@@ -122,9 +122,8 @@ def fit_epoch(ep: SdEpoch, iterations: int = 6) -> EpochFit:
 def reml_loglik(fit: EpochFit, scale2: float) -> float:
     """Restricted log-likelihood of one epoch's residual contrasts with R scaled by ``scale2``:
     -1/2 [dof log(2 pi) + log|s^2 R| + log|H^T (s^2 R)^-1 H| + T / s^2]."""
-    n = fit.dof + fit.n_par
-    return -0.5 * (fit.dof * np.log(2 * np.pi) + fit.reml_base + (n - fit.n_par) * np.log(scale2)
-                   + fit.t_stat / scale2)
+    # log|s^2 R| + log|H^T (s^2 R)^-1 H| = reml_base + (n - n_par) log s^2, and n - n_par = dof
+    return -0.5 * (fit.dof * np.log(2 * np.pi) + fit.reml_base + fit.dof * np.log(scale2) + fit.t_stat / scale2)
 
 
 @dataclass
