@@ -141,7 +141,11 @@ class LiveLidar(_LidarBase):
         self.feature_settings = feature_settings or FeatureSettings()
         self.perception_configs = perception_configs
         self.max_frame_age_s = max_frame_age_s
-        self._odo = KissIcpOdometry(self.s) if odometry else None
+        # frames reach the odometry already thinned (on_frame), once: a thinned frame can be a
+        # little over the budget (96 x 1024: 32,832 returns), and the odometry's own budget would
+        # halve it again, fewer points than the walls and the match see
+        self._odo = (KissIcpOdometry(self.s.model_copy(update={"max_points_per_frame": None}))
+                     if odometry else None)
         if self._odo is not None:
             self.poses = self._odo.poses
         self._latest: tuple | None = None  # (index, stamp_s, t_ref_s, raw points, deskewed, ring)

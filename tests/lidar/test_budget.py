@@ -64,3 +64,19 @@ def test_without_a_ring_field_every_kth_return():
     fr = _frame(64, 1024, ring_field=False)
     out = thin_frame(fr, DEFAULT_MAX_POINTS)
     assert np.array_equal(out.points, fr.points[::2])
+
+
+def test_the_odometry_sees_the_frame_the_walls_see():
+    """96 beams x 1024 columns: every 3rd column of 1024 keeps 342 of them, 32,832 returns, a
+    little over the budget; the live LiDAR thins once, so KISS-ICP registers all of those and not
+    a second thinning of them."""
+    from pgnss_graph.navigation.events import LidarEvent
+    from pgnss_graph.navigation.lidar import LiveLidar
+
+    fr = _frame(96, 1024)
+    once = thin_frame(fr, DEFAULT_MAX_POINTS)
+    assert len(once.points) == 342 * 96 > DEFAULT_MAX_POINTS
+    live = LiveLidar(np.eye(4))
+    live.on_frame(LidarEvent(0.0, fr, 0))
+    _, _, _, raw, deskewed, ring = live._latest
+    assert len(raw) == len(deskewed) == len(ring) == len(once.points)
