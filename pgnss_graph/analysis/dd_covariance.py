@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import RunConfig, load_run_config
-from ..errors import ConfigError
+from ..errors import ConfigError, PgnssError
 from ..evaluation.dd_consistency import ConsistencySummary, SdEpoch, fit_epoch, summarise
 from ..gnss.weighting import VARIANCE_MODELS
 
@@ -72,7 +72,12 @@ def dd_consistency(config: str | Path | RunConfig, models: tuple[str, ...] = VAR
         t = np.array([e.t_s for e in eps])
         fits = [fit_epoch(e) for e in eps]
         for sp in splits:
-            out[sp].append(summarise(m, fits, calibration_mask(t, sp, calibration_share)))
+            try:
+                out[sp].append(summarise(m, fits, calibration_mask(t, sp, calibration_share)))
+            except ValueError as exc:  # too few epochs with a redundant double-difference set
+                raise PgnssError(f"{base.name or 'data set'}: {m} model, {sp} split: {exc} "
+                                 f"({sum(f.ok for f in fits)} of {len(fits)} epochs have more single "
+                                 "differences than unknowns)") from None
     return out
 
 

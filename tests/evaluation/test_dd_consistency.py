@@ -171,3 +171,18 @@ def test_herrera_fits_the_short_real_baseline_better():
         assert (h.model, s.model) == ("herrera", "snr")
         assert h.reml_per_dof > s.reml_per_dof + 0.03, split
         assert 0.7 < h.mean_t_dof < 1.4 and 0.7 < s.mean_t_dof < 1.4  # the scale carries over on a static site
+
+
+def test_a_data_set_without_redundant_epochs_is_one_clear_error(monkeypatch):
+    """Every epoch with too few single differences: a PgnssError naming the data set, not a
+    ValueError from deep inside."""
+    from pgnss_graph.analysis import dd_covariance
+    from pgnss_graph.config import RunConfig
+    from pgnss_graph.errors import PgnssError
+
+    rng = np.random.default_rng(5)
+    eps = [_epoch(rng, n=5, systems="GGGCC", t=float(i)) for i in range(10)]
+    monkeypatch.setattr(dd_covariance, "sd_epochs", lambda cfg: eps)
+    cfg = RunConfig.model_validate({"name": "tiny_base", "methods": []})
+    with pytest.raises(PgnssError, match=r"tiny_base: herrera model, first split: .*0 of 10 epochs"):
+        dd_covariance.dd_consistency(cfg, models=("herrera",))
