@@ -55,7 +55,7 @@ def main() -> None:
 
     import pgnss_graph as pg
     from pgnss_graph.config import RunConfig
-    from pgnss_graph.lidar.budget import DEFAULT_MAX_POINTS
+    from pgnss_graph.lidar.budget import DEFAULT_MAX_POINTS, thin_frame
     from pgnss_graph.lidar.odometry import OdometrySettings
     from pgnss_graph.navigation.lidar import LidarProducts, LiveLidar
     from pgnss_graph.navigation.matching import CityModelMatcher
@@ -101,7 +101,7 @@ def main() -> None:
                 continue
             odo_s.append(t2 - t1)
             per_s.append(t3 - t2)
-            pts.append(len(live._latest[4]))
+            pts.append(len(thin_frame(ev.frame, budget).points))  # what the front end saw
             if i % a.match_every == 0:
                 T_true = _pose_at(tum, le.t_ref_s)
                 guess = T_true.copy()
