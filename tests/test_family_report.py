@@ -13,7 +13,7 @@ from pgnss_graph.errors import InputFileError
 def _run(tmp_path, name, h, corrected, complete=True):
     d = tmp_path / name
     d.mkdir()
-    m = {"dataset": {"name": name}, "complete": complete,
+    m = {"dataset": f"family_{name}", "complete": complete,  # metrics.json names the data set
          "methods": {k: {"h_mean_m": v, "availability": 0.9} for k, v in h.items()},
          "nlos": {"precision": 0.9, "recall": 0.8},
          "nlos_epochs": {k: {"h_mean_m": v, "n_epochs": 40} for k, v in corrected.items()}}
@@ -38,7 +38,7 @@ def test_each_bound_can_fail(tmp_path):
                         "fusion_fixed_lag <= 1.4 m": False, "fusion_batch < ukf": True,
                         "fusion_fixed_lag (zero delay) < ukf": False}
     text = family_table([r])
-    assert "| b |" in text and text.count("**missed**") == 4
+    assert "| family_b |" in text and text.count("**missed**") == 4
 
 
 def test_missing_figures_are_not_passed_off(tmp_path):
@@ -46,7 +46,7 @@ def test_missing_figures_are_not_passed_off(tmp_path):
     r = read_member(_run(tmp_path, "c", h, {}))
     assert r.wls_nc_ratio is None and r.checks["wls_nc <= 0.85 wls (corrected epochs)"] is None
     assert r.checks["fusion_batch < ukf"] is None and r.checks["fusion_batch <= 1.2 m"] is True
-    assert "| c |" in family_table([r])
+    assert "| family_c |" in family_table([r])
 
 
 def test_unfinished_runs_are_errors(tmp_path):

@@ -69,9 +69,8 @@ def read_member(run_dir: Path) -> FamilyRow:
     ne = m.get("nlos_epochs", {}) or {}
     corrected = {k: (None if k not in ne else float(ne[k]["h_mean_m"])) for k in ("wls", "wls_nc")}
     nl = m.get("nlos") or {}
-    row = FamilyRow(m.get("dataset", {}).get("name", Path(run_dir).name) if isinstance(m.get("dataset"), dict)
-                    else Path(run_dir).name,
-                    {k: h(k) for k in names}, corrected, int(ne.get("wls", {}).get("n_epochs", 0)),
+    row = FamilyRow(str(m.get("dataset") or Path(run_dir).name), {k: h(k) for k in names}, corrected,
+                    int(ne.get("wls", {}).get("n_epochs", 0)),
                     nl.get("precision"), nl.get("recall"), meth.get("wls", {}).get("availability"))
     row.checks = check(row)
     return row
