@@ -90,7 +90,7 @@ class LidarModel:
             if np.any(near):
                 col_of_ray = np.tile(np.arange(nc), nb)
                 t_veh = ray_box_hits(o, d, lo[col_of_ray][:, near], hi[col_of_ray][:, near],
-                                     cfg.max_range_m)
+                                     cfg.max_range_m, skip_enclosing=True)
                 closer = t_veh < t_hit
                 t_hit = np.where(closer, t_veh, t_hit)
                 labels = np.where(closer, MOVING_VEHICLE, labels)

@@ -58,6 +58,8 @@ def make_traffic(cfg: Traffic, grid: StreetGrid | None, rover_lanes: set[tuple[i
     """Place buses and cars on random streets and lanes.
 
     ``rover_lanes`` holds (axis, lateral) of lanes the rover uses; vehicles avoid them.
+    Vehicles on cross streets still pass through intersections the rover is in (the LiDAR
+    then sits inside a box for a moment: :func:`ray_box_hits` ``skip_enclosing``).
     """
     n = cfg.n_buses + cfg.n_cars if grid is not None else 0
     axis, lat, direc, speed, start, lo, hi, size, bus = ([] for _ in range(9))
@@ -91,8 +93,12 @@ def make_traffic(cfg: Traffic, grid: StreetGrid | None, rover_lanes: set[tuple[i
 
 
 def ray_box_hits(origins: np.ndarray, dirs: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 t_max: float | np.ndarray = np.inf) -> np.ndarray:
+                 t_max: float | np.ndarray = np.inf, skip_enclosing: bool = False) -> np.ndarray:
     """Nearest hit distance of rays with axis-aligned boxes (slab method), inf where none.
+
+    A ray that starts inside a box hits it at 0 (a signal reflected at a wall point a bus
+    covers is blocked by the bus), unless ``skip_enclosing``: then a box holding the ray's origin
+    is no obstacle (a LiDAR inside a vehicle's box would return range 0 in every direction).
 
     Parameters
     ----------
@@ -108,8 +114,12 @@ def ray_box_hits(origins: np.ndarray, dirs: np.ndarray, lo: np.ndarray, hi: np.n
         t2 = (hi - o) * inv
     tmin = np.nanmax(np.minimum(t1, t2), axis=2)
     tmax = np.nanmin(np.maximum(t1, t2), axis=2)
-    hit = tmax >= np.maximum(tmin, 0.0)
-    t = np.where(hit, np.maximum(tmin, 0.0), np.inf)
+    if skip_enclosing:
+        hit = (tmax >= tmin) & (tmin >= 0.0)
+        t = np.where(hit, tmin, np.inf)
+    else:
+        hit = tmax >= np.maximum(tmin, 0.0)
+        t = np.where(hit, np.maximum(tmin, 0.0), np.inf)
     t_max = np.asarray(t_max, float)
     t = np.where(t < (t_max[:, None] if t_max.ndim else t_max), t, np.inf)
     return t.min(axis=1) if t.shape[1] else np.full(len(origins), np.inf)
