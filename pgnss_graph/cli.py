@@ -338,6 +338,29 @@ def dd_consistency_cmd(
         typer.echo(f"wrote {out}", err=True)
 
 
+@app.command("family")
+def family_cmd(
+    run_dirs: list[Path] = typer.Argument(..., help="Run folders of the scenario family's members "
+                                          "(written by `pgnss run configs/run_family_*.yaml`)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Also write the table to this Markdown file."),
+) -> None:
+    """The scenario family's table against issue 17's bounds; exit code 1 when a bound is missed."""
+    from .analysis.family import family_table, read_member
+    from .io.solution_files import atomic_write, check_writable_file
+
+    if out is not None:
+        check_writable_file(out, "--out")
+    rows = [read_member(d) for d in run_dirs]
+    text = family_table(rows)
+    typer.echo(text)
+    if out is not None:
+        with atomic_write(out) as f:
+            f.write(text + "\n")
+        typer.echo(f"wrote {out}", err=True)
+    if any(v is False for r in rows for v in r.checks.values()):
+        raise typer.Exit(1)
+
+
 class PlainProgress:
     """Progress as plain lines for logs (CI, ``nohup``, a notebook cell): one line when a stage
     starts and every ~10 % of it, with the elapsed and the estimated remaining time, flushed."""

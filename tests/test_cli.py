@@ -152,3 +152,30 @@ def test_dd_consistency_command(tmp_path):
     data_path("hk-tst-20190428")
     r = pgnss("dd-consistency", cfg.parent / "hk_tst_20190428.yaml", "--model", "snr")
     assert r.returncode == 1 and "has no base station" in r.stderr
+
+
+def test_family_command_table_and_exit_codes(tmp_path):
+    import json
+
+    def member(name, fusion_batch):
+        d = tmp_path / name
+        d.mkdir()
+        h = {"wls": 20.0, "wls_nc": 15.0, "fgo_batch": 2.0, "fgo_fixed_lag": 2.5,
+             "fusion_batch": fusion_batch, "fusion_fixed_lag": 1.3, "fusion_fixed_lag_filter": 1.5,
+             "ukf": 1.8}
+        (d / "metrics.json").write_text(json.dumps({
+            "dataset": name, "complete": True,
+            "methods": {k: {"h_mean_m": v, "availability": 0.9} for k, v in h.items()},
+            "nlos": {"precision": 0.9, "recall": 0.8},
+            "nlos_epochs": {"wls": {"h_mean_m": 20.0, "n_epochs": 30},
+                            "wls_nc": {"h_mean_m": 16.0, "n_epochs": 30}}}))
+        return d
+
+    good, bad = member("family_a", 1.0), member("family_b", 1.5)
+    r = pgnss("family", good, "--out", tmp_path / "t.md")
+    assert r.returncode == 0, r.stderr
+    assert "| family_a |" in (tmp_path / "t.md").read_text() and "**missed**" not in r.stdout
+    r = pgnss("family", good, bad)
+    assert r.returncode == 1 and r.stdout.count("**missed**") == 1
+    r = pgnss("family", tmp_path / "nowhere")
+    assert r.returncode != 0 and "no metrics.json" in r.stderr and "Traceback" not in r.stderr
