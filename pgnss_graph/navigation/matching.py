@@ -253,6 +253,26 @@ class CityModelMatcher:
                           m.n_features, time.perf_counter() - t_start, m.wall_fitness)
 
 
+def search_radius_m(lost: bool, sigma_h_m: float, search_sigma_m: float, min_search_m: float,
+                    max_search_m: float) -> float | None:
+    """Radius (m) of a city-model search, 0 for a plain match (not lost), None for no match.
+
+    A lost navigator searches 2.5 ``search_sigma_m`` (its prediction's, or a shadow fix's),
+    clipped to [``min_search_m``, ``max_search_m``]. But the search must reach where the
+    receiver may be: 2.5 sigma of the navigator's own prediction (``sigma_h_m``). When that is
+    wider than ``max_search_m``, a match found within the radius is as likely the next block's
+    canyon as the right one (a street grid repeats), so none is tried. A shadow fix's spread
+    cannot stand in for the prediction's: it is the spread within its own candidates' disk
+    (``family_supertall``: a shadow fix 76 m off stated 6 m, the search locked one block over,
+    and every later match followed it, 78 m off for the whole drive).
+    """
+    if not lost:
+        return 0.0
+    if 2.5 * sigma_h_m > max_search_m + 1e-9:
+        return None
+    return float(np.clip(2.5 * search_sigma_m, min_search_m, max_search_m))
+
+
 def scan_free_directions(constraint, R_enu_lidar: np.ndarray, degenerate_below: float,
                          min_support: float = 0.0) -> np.ndarray | None:
     """(3, f) ENU directions a scan does not constrain (``lidar.degeneracy``), or None.

@@ -39,7 +39,7 @@ from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
 from .lidar import LidarEpoch
-from .matching import CityModelMatcher, PriorMatch, freed_match
+from .matching import CityModelMatcher, PriorMatch, freed_match, search_radius_m
 from .nlos import EpochDecisions, NlosDecider
 from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
 from .outages import OutageBridge
@@ -274,10 +274,11 @@ class Navigator:
                 # lost: no accepted match for a while; a failed search waits as long again
                 lost = k - self._last_prior > self.s.lost_after and k - self._last_search > self.s.lost_after
                 sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
-                search = float(np.clip(2.5 * sig, self.s.search_m, self.s.max_search_m)) if lost else 0.0
-                pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, guess, self.platform.T_body_lidar,
-                                 self.s.fusion.odometry, search)
-                if lost:
+                search = search_radius_m(lost, sigma_h, sig, self.s.search_m, self.s.max_search_m)
+                if search is not None:
+                    pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, guess, self.platform.T_body_lidar,
+                                     self.s.fusion.odometry, search)
+                if lost and pm is not None:
                     self._last_search = k
                 if pm is not None and pm.ok:
                     graph.add(self._prior_factor(pm, j))

@@ -30,7 +30,7 @@ from ..gnss.epochs import GnssEpoch
 from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
-from .matching import CityModelMatcher, freed_match
+from .matching import CityModelMatcher, freed_match, search_radius_m
 from .navigator import EpochRecord, NavEstimate
 from .nlos import NlosDecider
 from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
@@ -282,10 +282,11 @@ class UkfNavigator:
                         and k - self._last_search > self.front.lost_after)
                 Pp = ukf.block_cov("p")
                 sig = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
-                search = float(np.clip(2.5 * sig, self.front.search_m, self.front.max_search_m)) if lost else 0.0
-                pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, ukf.pose, self.platform.T_body_lidar,
-                                 self.front.fusion.odometry, search)
-                if lost:
+                search = search_radius_m(lost, sig, sig, self.front.search_m, self.front.max_search_m)
+                if search is not None:
+                    pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, ukf.pose, self.platform.T_body_lidar,
+                                     self.front.fusion.odometry, search)
+                if lost and pm is not None:
                     self._last_search = k
         pose = ukf.pose
         R_att = pose.rotation().matrix()
