@@ -144,6 +144,13 @@ class PerceptionSettings(_Model):
     signals are NLOS candidates, still confirmed by C/N0; NLOS signals without a LiDAR reflector
     take the model's shortest reflection with both legs free). On the built-in canyon precision
     0.947 -> 0.933, recall 0.741 -> 0.947, wls_nc 14.6 -> 11.0 m. False: the LiDAR alone (Wen et al.).
+    ``check_corrections``: a correction is applied only where the measurement shows it
+    (``navigation.nlos.contradicted_corrections``: at the prediction, the signal's residual lies
+    nearer the predicted excess than zero, or the test cannot tell them apart); one it
+    contradicts is not applied and the signal keeps the correction's variance. None: the
+    correction as the reflection model gives it (Wen et al.).
+    ``check_sigmas``: the excess must be this many residual standard deviations (the prediction's
+    horizontal sigma and 1 m of code noise) from zero for the test to decide.
     """
 
     enabled: Optional[bool] = None
@@ -155,6 +162,8 @@ class PerceptionSettings(_Model):
     margin_deg: float = 0.0
     no_reflector: str = Field("exclude", pattern="^(exclude|downweight)$")
     correction_sigma_m: float = Field(4.0, gt=0)
+    check_corrections: bool = True
+    check_sigmas: float = Field(2.0, ge=0)
     wls_nc_restore: bool = True
     city_model_nlos: bool = True
     skyplots: int = Field(3, ge=0, le=20)

@@ -80,13 +80,15 @@ class NavigatorSettings(NavigatorOptions):
                 drop_model_blocked=c.exclude.value, cn0_deficit_db=p.cn0_deficit_db, robust_share=c.robust_share,
                 min_kept=c.min_kept, max_hdop=c.max_hdop, restored_sigma_m=c.restored_sigma_m,
                 drop_cn0_margin_db=c.cn0_margin_db, unconfirmed_sigma_m=c.unconfirmed_sigma_m,
-                cn0_only_where_clear=True, nlos=nlos)
+                cn0_only_where_clear=True, nlos=nlos, check_corrections=p.check_corrections,
+                check_sigmas=p.check_sigmas)
         return NlosSettings(
             city_model=self.city_model_nlos,
             lidar=self.lidar_nlos and p.enabled is not False,
             complete_with_city_model=p.city_model_nlos and p.use_city_model,
             use_city_model_heights=p.use_city_model, drop_model_blocked=self.drop_model_blocked.value,
-            cn0_deficit_db=p.cn0_deficit_db, default_height_m=p.default_height_m, nlos=nlos)
+            cn0_deficit_db=p.cn0_deficit_db, default_height_m=p.default_height_m, nlos=nlos,
+            check_corrections=p.check_corrections, check_sigmas=p.check_sigmas)
 
     def envelope(self) -> OnlineCn0Envelope:
         return OnlineCn0Envelope(self.perception.cn0_prior)
