@@ -12,9 +12,12 @@ featureless walls and falling into local minima):
 - fitness (share of scan points with a model point within the final correspondence distance,
   0.35 for OSM-grade maps and cluttered streets -- an exact map supports a much higher
   threshold),
-- wall fitness (the same share counting wall samples only, ``min_wall_fitness``): ground points
+- structure share (of the scan points standing above the model's ground, the share within the
+  final correspondence distance of a modelled wall, ``min_structure_share``): ground points
   match at any horizontal offset, so on their own they can carry a wrong local minimum past the
-  fitness gate; a search for the start ranks its candidates by wall fitness for the same reason,
+  fitness gate; counted among the points the ground does not explain, the share does not depend
+  on how much of the scan is road (a LiDAR's field of view); a search for the start ranks its
+  candidates by wall fitness (the share of the whole scan on walls) for the same reason,
 - inlier RMSE (relative to the final correspondence distance: a uniform spread of residuals
   within it gives 0.58),
 - jump: the distance between the guess and the match (horizontal: the guess's height is first
@@ -66,11 +69,16 @@ class MatchSettings(BaseModel):
     relative_change: float = 1e-4
     tukey_k_m: float = 0.5
     min_fitness: float = 0.35
-    # the share of the scan on modelled walls: the ground fits at any horizontal offset, so on a
-    # hilly map a wrong minimum passed min_fitness on ground alone (fitness 0.36-0.38, 15-29 m
-    # off). 0.25 keeps 97 % of the correct matches (error < 2 m) of the calibration canyon
-    # (physics: current; 2.5 % quantile 0.25).
-    min_wall_fitness: float = 0.25
+    # the ground fits at any horizontal offset, so on a hilly map a wrong minimum passed
+    # min_fitness on ground alone (fitness 0.36-0.38, 15-29 m off). The gate is on what the walls
+    # explain of the points the ground does not (structure share): 0.31 is the 2.5 % quantile of
+    # the calibration canyon's correct matches (error < 2 m; median 0.48). The share of the whole
+    # scan on walls (min_wall_fitness, the gate before, 0.25 there) depends on how much of the
+    # scan is road: a 64-beam LiDAR that sees 2 degrees up (family_midtown, never tuned on) put
+    # its correct matches' median at 0.20 and every match under 0.25, while their structure share
+    # is the calibration canyon's (median 0.48, 2.5 % quantile 0.30).
+    min_structure_share: float = 0.31
+    min_wall_fitness: float = 0.0
     max_rmse_ratio: float = 0.65  # inlier RMSE / final correspondence distance
     max_jump_m: float = 8.0
     feature_inlier_m: float = 0.4
@@ -95,6 +103,7 @@ class ModelMatch:
     fitness, rmse_m, jump_m : ICP quality and distance from the guess
     wall_fitness : share of the scan's points within the final correspondence distance of a
         modelled wall (the ground left out: it fits at any horizontal offset)
+    structure_share : of the points above the model's ground, the share on a modelled wall
     info_map : (3, 3) feature information (before calibration) of the matched features, map frame
     n_features : features with a model correspondence
     """
@@ -106,6 +115,7 @@ class ModelMatch:
     rmse_m: float = float("inf")
     jump_m: float = float("inf")
     wall_fitness: float = 0.0
+    structure_share: float = 0.0
     info_map: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
     n_features: int = 0
 
@@ -131,10 +141,27 @@ class ModelCloud:
 
     def wall_share(self, pts_map_m: np.ndarray, dist_m: float) -> float:
         """Share of the points (n, 3), map frame, within ``dist_m`` of a wall sample."""
+        return float(np.mean(self.on_walls(pts_map_m, dist_m))) if len(pts_map_m) else 0.0
+
+    def on_walls(self, pts_map_m: np.ndarray, dist_m: float) -> np.ndarray:
+        """(n,) bool: points (map frame) within ``dist_m`` of a wall sample."""
         if self._wall_tree is None or len(pts_map_m) == 0:
-            return 0.0
+            return np.zeros(len(pts_map_m), bool)
         d, _ = self._wall_tree.query(pts_map_m, k=1, distance_upper_bound=dist_m)
-        return float(np.mean(np.isfinite(d)))
+        return np.isfinite(d)
+
+    def structure_share(self, pts_map_m: np.ndarray, dist_m: float) -> float:
+        """Share of the points standing above the model's ground (more than ``dist_m``) that lie
+        within ``dist_m`` of a wall: what the walls explain of what the ground does not. Unlike
+        :meth:`wall_share` it does not depend on how much of the scan is ground (a LiDAR that sees
+        2 degrees up returns mostly road); without a ground model, :meth:`wall_share`."""
+        if self.ground is None or len(pts_map_m) == 0:
+            return self.wall_share(pts_map_m, dist_m)
+        p = np.asarray(pts_map_m, float)
+        above = p[:, 2] - self.ground.height_m(p[:, :2]) > dist_m
+        if not above.any():
+            return 0.0
+        return float(np.mean(self.on_walls(p[above], dist_m)))
 
     def near(self, xy: np.ndarray, radius_m: float) -> np.ndarray:
         if self._tree is None:
@@ -232,12 +259,18 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
     fitness, rmse = float(res.fitness), float(res.inlier_rmse)
     jump = float(np.linalg.norm(T[:2, 3] - T0[:2, 3]))
     final_m = (levels or s.max_correspondence_m)[-1]
-    wall = model.wall_share(np.asarray(src.points) @ T[:3, :3].T + T[:3, 3], final_m) if np.isfinite(T).all() else 0.0
+    finite = np.isfinite(T).all()
+    P = np.asarray(src.points) @ T[:3, :3].T + T[:3, 3] if finite else None
+    wall = model.wall_share(P, final_m) if finite else 0.0
     out = ModelMatch(True, "", T, fitness, rmse, jump, wall)
+    out.structure_share = model.structure_share(P, final_m) if finite else 0.0
     if not np.isfinite(T).all():
         out.ok, out.reason = False, "ICP returned a non-finite pose"
     elif fitness < s.min_fitness:
         out.ok, out.reason = False, f"fitness {fitness:.2f} < {s.min_fitness}"
+    elif out.structure_share < s.min_structure_share:
+        out.ok, out.reason = False, (f"structure share {out.structure_share:.2f} < {s.min_structure_share} "
+                                     "(points above the ground on modelled walls)")
     elif wall < s.min_wall_fitness:
         out.ok, out.reason = False, f"wall fitness {wall:.2f} < {s.min_wall_fitness}"
     elif rmse > s.max_rmse_ratio * final_m:

@@ -138,21 +138,34 @@ def test_a_guess_20_m_off_is_rejected_with_a_reason(city, ang_deg):
 
 
 @pytest.mark.parametrize("ang_deg", range(0, 360, 45))
-def test_the_wall_fitness_gate_rejects_minima_the_ground_carries(city, ang_deg):
+def test_the_structure_gate_rejects_minima_the_ground_carries(city, ang_deg):
     # With the default (OSM-grade) fitness gate of 0.35 the ground alone lifts wrong minima 18-21
-    # m off over it (fitness 0.38-0.48); their share of the scan on modelled walls is 0.14-0.19,
-    # against 0.6 at the truth.
+    # m off over it (fitness 0.38-0.48); few of their points above the ground are on modelled
+    # walls, against most at the truth.
     model, pts, f = city
     a = np.deg2rad(ang_deg)
     guess = _guess(20.0 * np.cos(a), 20.0 * np.sin(a), 0.0)
-    ungated = match_scan(ModelCloud(CITY, MatchSettings(min_wall_fitness=0.0)), pts, guess, f)
+    ungated = match_scan(ModelCloud(CITY, MatchSettings(min_structure_share=0.0)), pts, guess, f)
     m = match_scan(model, pts, guess, f)
     assert m.fitness == pytest.approx(ungated.fitness) and np.linalg.norm(m.T_map_lidar[:2, 3] - T_TRUE[:2, 3]) > 5.0
-    assert m.wall_fitness < model.s.min_wall_fitness and not m.ok
+    assert m.structure_share < model.s.min_structure_share and not m.ok
     if ungated.fitness >= model.s.min_fitness:
-        assert ungated.ok and m.reason.startswith("wall fitness")
+        assert ungated.ok and m.reason.startswith("structure share")
     near = match_scan(model, pts, _guess(0.5, 0.3, 1.0), f)
-    assert near.ok and near.wall_fitness > 0.5 and near.wall_fitness < near.fitness
+    assert near.ok and near.structure_share > 0.7 and near.wall_fitness < near.fitness
+
+
+def test_structure_share_does_not_depend_on_how_much_road_is_seen(city):
+    # The same correct match with the scan's ground thinned to a tenth, and whole: the share of
+    # the whole scan on walls moves with it, the share of what stands above the ground does not.
+    model, pts, f = city
+    z = (pts @ T_TRUE[:3, :3].T + T_TRUE[:3, 3])[:, 2]
+    ground, rest = pts[z < 0.3], pts[z >= 0.3]
+    few = match_scan(model, np.vstack([rest, ground[::10]]), _guess(0.3, 0.2, 0.5))
+    many = match_scan(model, pts, _guess(0.3, 0.2, 0.5))
+    assert few.ok and many.ok
+    assert many.wall_fitness < few.wall_fitness - 0.05  # measured 0.60 against 0.68
+    assert many.structure_share == pytest.approx(few.structure_share, abs=0.05)
 
 
 def test_a_scan_of_ground_alone_fits_but_is_not_on_the_walls(city):
@@ -160,7 +173,7 @@ def test_a_scan_of_ground_alone_fits_but_is_not_on_the_walls(city):
     z = (pts @ T_TRUE[:3, :3].T + T_TRUE[:3, 3])[:, 2]
     m = match_scan(model, pts[z < 0.2], _guess(0.5, 0.3, 1.0))
     assert m.fitness > 0.7 and m.wall_fitness < 0.15   # the wall bases' samples reach the ground near them
-    assert not m.ok and m.reason.startswith("wall fitness")
+    assert not m.ok and m.reason.startswith("structure share") and m.structure_share == 0.0
 
 
 def test_guess_away_from_the_model_and_too_small_a_scan(city):
