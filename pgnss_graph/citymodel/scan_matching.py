@@ -18,8 +18,7 @@ featureless walls and falling into local minima):
   fitness gate; counted among the points the ground does not explain, the share does not depend
   on how much of the scan is road (a LiDAR's field of view); a search for the start ranks its
   candidates by wall fitness (the share of the whole scan on walls) for the same reason,
-- inlier RMSE, point to plane (``max_plane_rmse_m``; Open3D's point-to-point one, relative to
-  the final correspondence distance, ``max_rmse_ratio``, is off by default: a uniform spread of residuals
+- inlier RMSE (relative to the final correspondence distance: a uniform spread of residuals
   within it gives 0.58),
 - jump: the distance between the guess and the match (horizontal: the guess's height is first
   levelled on the model's ground),
@@ -80,13 +79,7 @@ class MatchSettings(BaseModel):
     # is the calibration canyon's (median 0.48, 2.5 % quantile 0.30).
     min_structure_share: float = 0.31
     min_wall_fitness: float = 0.0
-    # Open3D's point-to-point inlier RMSE / the final correspondence distance (None: off). It
-    # measures the model's sampling more than the fit: 0.52 m at the calibration canyon's correct
-    # matches (median) and at its wrong ones, so 0.65 x 0.8 m rejected half the correct matches.
-    max_rmse_ratio: float | None = None
-    # the inliers' RMS distance to the model's planes: 0.29 m is the 97.5 % quantile of the
-    # calibration canyon's correct matches (error < 2 m; median 0.26 m)
-    max_plane_rmse_m: float | None = 0.29
+    max_rmse_ratio: float = 0.65  # inlier RMSE / final correspondence distance
     max_jump_m: float = 8.0
     feature_inlier_m: float = 0.4
     min_features: int = 30
@@ -111,8 +104,6 @@ class ModelMatch:
     wall_fitness : share of the scan's points within the final correspondence distance of a
         modelled wall (the ground left out: it fits at any horizontal offset)
     structure_share : of the points above the model's ground, the share on a modelled wall
-    plane_rmse_m : RMS point-to-plane distance of the inliers (within the final correspondence
-        distance) to their nearest model point's plane
     info_map : (3, 3) feature information (before calibration) of the matched features, map frame
     n_features : features with a model correspondence
     """
@@ -125,7 +116,6 @@ class ModelMatch:
     jump_m: float = float("inf")
     wall_fitness: float = 0.0
     structure_share: float = 0.0
-    plane_rmse_m: float = float("inf")
     info_map: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
     n_features: int = 0
 
@@ -274,7 +264,6 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
     wall = model.wall_share(P, final_m) if finite else 0.0
     out = ModelMatch(True, "", T, fitness, rmse, jump, wall)
     out.structure_share = model.structure_share(P, final_m) if finite else 0.0
-    out.plane_rmse_m = _plane_rmse(tgt, P, final_m) if finite else float("inf")
     if not np.isfinite(T).all():
         out.ok, out.reason = False, "ICP returned a non-finite pose"
     elif fitness < s.min_fitness:
@@ -284,10 +273,7 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
                                      "(points above the ground on modelled walls)")
     elif wall < s.min_wall_fitness:
         out.ok, out.reason = False, f"wall fitness {wall:.2f} < {s.min_wall_fitness}"
-    elif s.max_plane_rmse_m is not None and out.plane_rmse_m > s.max_plane_rmse_m:
-        out.ok, out.reason = False, (f"inlier RMSE {out.plane_rmse_m:.2f} m > {s.max_plane_rmse_m} m "
-                                     "(point to plane)")
-    elif s.max_rmse_ratio is not None and rmse > s.max_rmse_ratio * final_m:
+    elif rmse > s.max_rmse_ratio * final_m:
         out.ok, out.reason = False, (f"inlier RMSE {rmse:.2f} m > {s.max_rmse_ratio} x the "
                                      f"{final_m} m correspondence distance")
     elif jump > s.max_jump_m:
@@ -298,24 +284,6 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
         if out.ok and out.n_features < s.min_features:
             out.ok, out.reason = False, f"{out.n_features} features match the model (< {s.min_features})"
     return out
-
-
-def _plane_rmse(tgt, pts_map_m: np.ndarray, dist_m: float) -> float:
-    """RMS distance (m), along the model's normal, of the points (map frame) within ``dist_m`` of
-    a model sample (Open3D's target cloud ``tgt``, with normals) to that sample's plane.
-
-    Open3D's ``inlier_rmse`` is point to point: with samples 0.75 m apart on walls and 1.5 m on
-    the ground it measures the sampling more than the fit (0.52 m at the calibration canyon's
-    correct matches and 0.52 m at its wrong ones)."""
-    q = np.asarray(tgt.points)
-    if len(q) == 0 or len(pts_map_m) == 0:
-        return float("inf")
-    d, i = cKDTree(q).query(pts_map_m, k=1, distance_upper_bound=dist_m)
-    ok = np.isfinite(d)
-    if not ok.any():
-        return float("inf")
-    r = np.einsum("ij,ij->i", pts_map_m[ok] - q[i[ok]], np.asarray(tgt.normals)[i[ok]])
-    return float(np.sqrt(np.mean(r ** 2)))
 
 
 def _matched_information(model: ModelCloud, idx: np.ndarray, f: Features,

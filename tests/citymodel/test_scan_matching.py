@@ -249,19 +249,3 @@ def test_information_uses_the_model_plane_of_each_matched_surface():
     f2 = Features(fp, f.kind, np.column_stack([np.full(41, np.sin(steep)), -side * np.cos(steep),
                                                np.zeros(41)]), f.range_m)
     assert match_scan(ModelCloud(CORRIDOR), pts, T, f2, s).n_features == 0
-
-
-def test_point_to_plane_rmse_against_an_explicit_plane():
-    from pgnss_graph.citymodel.scan_matching import _plane_rmse
-    from pgnss_graph.open3d_loader import open3d
-
-    o3d = open3d()
-    g = np.stack(np.meshgrid(np.arange(0.0, 10.0, 1.5), np.arange(0.0, 10.0, 1.5)), -1).reshape(-1, 2)
-    tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.column_stack([g, np.zeros(len(g))])))
-    tgt.normals = o3d.utility.Vector3dVector(np.tile([0.0, 0.0, 1.0], (len(g), 1)))
-    rng = np.random.default_rng(3)
-    xy = rng.uniform(1.0, 8.0, (500, 2))
-    z = np.where(np.arange(500) % 2 == 0, 0.3, -0.3)  # 0.3 m either side of the plane
-    # the samples are 1.5 m apart: point to point the same points are up to ~1.1 m off
-    assert _plane_rmse(tgt, np.column_stack([xy, z]), 1.6) == pytest.approx(0.3, abs=1e-9)
-    assert _plane_rmse(tgt, np.column_stack([xy, z + 5.0]), 1.6) == np.inf  # nothing within reach
