@@ -174,15 +174,15 @@ def test_main_job_on_the_built_in_scenario(main_job):
 # Bounds of earlier issues set against the wave-1 simulator, whose NLOS paths were the ones the
 # corrections assume (issue 14): against the received-power generator they are missed.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="missed since issue 14: the LiDAR corrections gain 3 % "
-                   "(fgo_batch 1.83 m, without them 1.88 m; bound 0.6x, 0.38x with wave-1 physics)")
+@pytest.mark.xfail(strict=True, reason="missed since issue 14: the LiDAR corrections gain 10 % "
+                   "(fgo_batch 1.69 m, without them fgo_batch_raw 1.88 m; bound 0.6x, 0.38x with wave-1 physics)")
 def test_main_job_perception_corrections_gain_as_issued(main_job):
     m = main_job[0]["methods"]
     assert m["fgo_batch"]["h_mean_m"] < 0.6 * m["fgo_batch_raw"]["h_mean_m"]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="missed since issue 14: wls_nc 0.79x wls (10.63 vs 13.43 m; bound 0.65x, "
+@pytest.mark.xfail(strict=True, reason="missed since issue 14: wls_nc 0.75x wls (10.02 vs 13.43 m; bound 0.65x, "
                    "0.51x with wave-1 physics)")
 def test_main_job_wls_nc_gain_as_issued(main_job):
     m = main_job[0]["methods"]
@@ -190,7 +190,7 @@ def test_main_job_wls_nc_gain_as_issued(main_job):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="missed since issue 14: the matches' NEES is 0.75 here (3 expected); the "
+@pytest.mark.xfail(strict=True, reason="missed since issue 14: the matches' NEES is 0.71 here (3 expected); the "
                    "covariance fitted on the calibration canyons (NEES 3.00 there) is conservative on this one")
 def test_main_job_match_nees_as_issued(main_job):
     assert main_job[0]["fusion"]["matching"]["fusion_batch"]["nees_mean"] >= 2.0
