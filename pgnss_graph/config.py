@@ -147,7 +147,7 @@ class PerceptionSettings(_Model):
     ``check_corrections``: a correction is applied only where the measurement shows it
     (``navigation.nlos.contradicted_corrections``: at the prediction, the signal's residual lies
     nearer the predicted excess than zero, or the test cannot tell them apart); one it
-    contradicts is not applied and the signal keeps the correction's variance. None: the
+    contradicts is not applied and the signal keeps the correction's variance. False: the
     correction as the reflection model gives it (Wen et al.).
     ``check_sigmas``: the excess must be this many residual standard deviations (the prediction's
     horizontal sigma and 1 m of code noise) from zero for the test to decide.

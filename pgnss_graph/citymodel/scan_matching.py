@@ -262,9 +262,9 @@ def match_scan(model: ModelCloud, scan_lidar_m: np.ndarray, T_map_lidar_guess: n
     finite = np.isfinite(T).all()
     P = np.asarray(src.points) @ T[:3, :3].T + T[:3, 3] if finite else None
     wall = model.wall_share(P, final_m) if finite else 0.0
-    out = ModelMatch(True, "", T, fitness, rmse, jump, wall)
-    out.structure_share = model.structure_share(P, final_m) if finite else 0.0
-    if not np.isfinite(T).all():
+    out = ModelMatch(True, "", T, fitness, rmse, jump, wall,
+                     structure_share=model.structure_share(P, final_m) if finite else 0.0)
+    if not finite:
         out.ok, out.reason = False, "ICP returned a non-finite pose"
     elif fitness < s.min_fitness:
         out.ok, out.reason = False, f"fitness {fitness:.2f} < {s.min_fitness}"
