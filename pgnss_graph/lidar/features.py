@@ -139,103 +139,166 @@ def extract_features(points: np.ndarray, ring: np.ndarray | None = None,
     if len(p) < 50:
         return _empty()
     w = s.half_window
-    sel_pts, sel_kind, sel_ring, sel_win = [], [], [], []
+    L = _scan_lines(p, r_all, rng, s)
+    x, curv, valid = L.x, L.curv, L.valid
+    sel_q: list[int] = []
+    sel_kind: list[int] = []
+    sel_ring: list[int] = []
     edge_cand = {}
-    for rr in np.unique(r_all):
-        idx = np.nonzero(r_all == rr)[0]
-        if idx.size < 4 * (2 * w + 1):
+    taken = np.zeros(len(x), bool)
+    for rr, a, b in zip(L.rings, L.starts, L.ends):
+        if b - a < 4 * (2 * w + 1):
             continue
-        az = np.arctan2(p[idx, 1], p[idx, 0])
-        idx = idx[np.argsort(az, kind="stable")]
-        az = np.sort(az)
-        x = p[idx]
-        d = rng[idx]
-        n = len(idx)
-        # sum over the window minus the point itself, by cumulative sums
-        cs = np.vstack([np.zeros((1, 3)), np.cumsum(x, axis=0)])
-        i = np.arange(w, n - w)
-        win = cs[i + w + 1] - cs[i - w]
-        curv = np.full(n, np.nan)
-        curv[i] = np.linalg.norm(2 * w * x[i] - (win - x[i]), axis=1) / (2 * w * d[i])
-        jump = np.abs(np.diff(d)) > s.max_range_jump * np.minimum(d[1:], d[:-1])
-        # a discontinuity between any two consecutive points of the window [i - w, i + w]
-        cj = np.concatenate([[0], np.cumsum(jump)])
-        ii = np.arange(n)
-        bad = (cj[np.minimum(ii + w, n - 1)] - cj[np.maximum(ii - w, 0)]) > 0
-        # beam nearly parallel to the surface (LOAM's second exclusion): consecutive points
-        # are spaced 1/cos(incidence) times the spacing d.daz seen at normal incidence; there
-        # the curvature of a flat surface is not small (the spacing grows along the window), so
-        # a featureless wall would give "edges" claiming information along the wall
-        if s.max_incidence_deg is not None:
-            gap = np.linalg.norm(np.diff(x, axis=0), axis=1)
-            normal_gap = np.minimum(d[1:], d[:-1]) * np.diff(az)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                steep = np.where(normal_gap > 0, gap / normal_gap, 1.0) > 1.0 / np.cos(np.radians(s.max_incidence_deg))
-            graze = np.zeros(n, bool)
-            graze[1:-1] = steep[:-1] & steep[1:]
-            bad |= graze
-        valid = np.isfinite(curv) & ~bad
-        edge_cand[int(rr)] = x[valid & (curv > s.edge_min_curvature)]
-        sector = np.minimum(((az + np.pi) / (2 * np.pi) * 4).astype(int), 3)
-        taken = np.zeros(n, bool)
+        edge_cand[rr] = x[a:b][valid[a:b] & (curv[a:b] > s.edge_min_curvature)]
         for sec in range(4):
-            m = np.nonzero(valid & (sector == sec))[0]
+            m = a + np.nonzero(valid[a:b] & (L.sector[a:b] == sec))[0]
             if m.size == 0:
                 continue
             order = m[np.argsort(curv[m])]
-            for kind, cand, limit in ((EDGE, order[::-1], s.n_edge_per_sector),
-                                      (SURFACE, order, s.n_surface_per_sector)):
+            c_order = curv[order].tolist()
+            for kind, cand, cv, limit in ((EDGE, order[::-1].tolist(), c_order[::-1], s.n_edge_per_sector),
+                                          (SURFACE, order.tolist(), c_order, s.n_surface_per_sector)):
                 got = 0
-                for q in cand:
+                for q, c in zip(cand, cv):
                     if got >= limit:
                         break
-                    if kind == EDGE and curv[q] <= s.edge_min_curvature:
+                    if kind == EDGE and c <= s.edge_min_curvature:
                         break
-                    if kind == SURFACE and curv[q] >= s.surface_max_curvature:
+                    if kind == SURFACE and c >= s.surface_max_curvature:
                         break
                     if taken[q]:
                         continue
-                    sel_pts.append(x[q])
+                    sel_q.append(q)
                     sel_kind.append(kind)
-                    sel_ring.append(int(rr))
-                    sel_win.append(x[q - w:q + w + 1])
-                    taken[max(0, q - w):q + w + 1] = True
+                    sel_ring.append(rr)
+                    taken[max(a, q - w):min(q + w + 1, b)] = True
                     got += 1
-    if not sel_pts:
+    if not sel_q:
         return _empty()
-    fp = np.array(sel_pts)
+    q_sel = np.array(sel_q)
+    fp = x[q_sel]
     kind = np.array(sel_kind)
     fr = np.array(sel_ring)
     axis = np.zeros_like(fp)
     good = np.ones(len(fp), bool)
     su = np.nonzero(kind == SURFACE)[0]
     if su.size:
-        axis[su], good[su] = _surface_normals(fp[su], fr[su], np.array(sel_win)[su], p, r_all, s)
-    # edge directions from the nearest edge candidates in the rings above and below
-    trees = {rr: cKDTree(c) for rr, c in edge_cand.items() if len(c)}
-    for j in np.nonzero(kind == EDGE)[0]:
-        ends = []
-        for dr in (1, -1):
-            t = trees.get(int(fr[j]) + dr)
-            if t is None:
-                continue
-            dist, ii = t.query(fp[j])
-            if dist <= s.edge_link_m:
-                ends.append(edge_cand[int(fr[j]) + dr][ii])
-        if len(ends) == 2:
-            v = ends[0] - ends[1]
-        elif len(ends) == 1:
-            v = ends[0] - fp[j]
-        else:
-            good[j] = False
-            continue
-        nv = np.linalg.norm(v)
-        if nv < 1e-6:
-            good[j] = False
-            continue
-        axis[j] = v / nv
+        win = x[q_sel[su, None] + np.arange(-w, w + 1)]  # each surface point's curvature window
+        axis[su], good[su] = _surface_normals(fp[su], fr[su], win, L.line_points(p), s)
+    ed = np.nonzero(kind == EDGE)[0]
+    if ed.size:
+        axis[ed], good[ed] = _edge_directions(fp[ed], fr[ed], edge_cand, s.edge_link_m)
     out = Features(fp, kind, axis, np.linalg.norm(fp, axis=1))
     return out.subset(good)
+
+
+@dataclass
+class _Lines:
+    """The scan's points ``x`` sorted by line, then azimuth, with each line's slice
+    [starts[k], ends[k]) and per point its curvature, whether it may be chosen and its azimuth
+    sector (0-3). ``x = p[order]`` for the scan ``p``."""
+
+    order: np.ndarray
+    rings: list[int]
+    starts: list[int]
+    ends: list[int]
+    x: np.ndarray
+    curv: np.ndarray
+    valid: np.ndarray
+    sector: np.ndarray
+
+    def line_points(self, p: np.ndarray) -> dict[int, np.ndarray]:
+        """Each line's points in the scan's order (as ``p[r_all == ring]``)."""
+        out = {}
+        for rr, a, b in zip(self.rings, self.starts, self.ends):
+            out[rr] = p[np.sort(self.order[a:b])]
+        return out
+
+
+def _scan_lines(p: np.ndarray, r_all: np.ndarray, rng: np.ndarray, s: FeatureSettings) -> _Lines:
+    """Curvature (eq. 2) and the exclusions of every point, all lines at once.
+
+    Vectorised over the whole scan; only the window sums' cumulative sums run per line, so each
+    line's values are bit for bit those of a per-line computation (a cumulative sum over the
+    whole scan would carry the earlier lines' totals into the rounding).
+    """
+    w = s.half_window
+    az_all = np.arctan2(p[:, 1], p[:, 0])
+    order = np.lexsort((az_all, r_all))  # by line, then azimuth; ties in the scan's order
+    ring_sorted = r_all[order]
+    rings, starts = np.unique(ring_sorted, return_index=True)
+    ends = np.append(starts[1:], len(order))
+    x = p[order]
+    d = rng[order]
+    az = az_all[order]
+    N = len(x)
+    pos = np.arange(N) - np.repeat(starts, ends - starts)  # position within the line
+    n_line = np.repeat(ends - starts, ends - starts)
+    # window sums minus the point, from per-line cumulative sums (a leading zero per line)
+    cs = np.empty((N + len(rings), 3))
+    for k, (a, b) in enumerate(zip(starts, ends)):
+        cs[a + k] = 0.0
+        np.cumsum(x[a:b], axis=0, out=cs[a + k + 1:b + k + 1])
+    base = np.repeat(starts + np.arange(len(rings)), ends - starts)  # line's row in cs
+    inner = (pos >= w) & (pos < n_line - w)
+    g = np.nonzero(inner)[0]
+    win = cs[base[g] + pos[g] + w + 1] - cs[base[g] + pos[g] - w]
+    curv = np.full(N, np.nan)
+    curv[g] = np.linalg.norm(2 * w * x[g] - (win - x[g]), axis=1) / (2 * w * d[g])
+    same = np.zeros(max(N - 1, 0), bool)  # consecutive sorted points in the same line
+    same[:] = ring_sorted[1:] == ring_sorted[:-1]
+    jump = (np.abs(np.diff(d)) > s.max_range_jump * np.minimum(d[1:], d[:-1])) & same
+    # a discontinuity between any two consecutive points of the window [i - w, i + w]
+    cj = np.concatenate([[0], np.cumsum(jump)])
+    lo = np.arange(N) - pos + np.maximum(pos - w, 0)
+    hi = np.arange(N) - pos + np.minimum(pos + w, n_line - 1)
+    bad = (cj[hi] - cj[lo]) > 0
+    # beam nearly parallel to the surface (LOAM's second exclusion): consecutive points
+    # are spaced 1/cos(incidence) times the spacing d.daz seen at normal incidence; there
+    # the curvature of a flat surface is not small (the spacing grows along the window), so
+    # a featureless wall would give "edges" claiming information along the wall
+    if s.max_incidence_deg is not None and N > 1:
+        gap = np.linalg.norm(np.diff(x, axis=0), axis=1)
+        normal_gap = np.minimum(d[1:], d[:-1]) * np.diff(az)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            steep = np.where(normal_gap > 0, gap / normal_gap, 1.0) > 1.0 / np.cos(np.radians(s.max_incidence_deg))
+        steep &= same
+        graze = np.zeros(N, bool)
+        graze[1:-1] = steep[:-1] & steep[1:]
+        bad |= graze & (pos >= 1) & (pos <= n_line - 2)
+    valid = np.isfinite(curv) & ~bad
+    sector = np.minimum(((az + np.pi) / (2 * np.pi) * 4).astype(int), 3)
+    return _Lines(order, [int(r) for r in rings], starts.tolist(), ends.tolist(), x, curv, valid, sector)
+
+
+def _edge_directions(fp: np.ndarray, fr: np.ndarray, edge_cand: dict[int, np.ndarray],
+                     link_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Directions (e, 3) of edge points from the nearest edge candidates in the lines above and
+    below (within ``link_m``), and whether each has one: through both neighbours when both are
+    there, else from the point to the one there is."""
+    ends = np.full((2, len(fp), 3), np.nan)
+    trees = {rr: cKDTree(c) for rr, c in edge_cand.items() if len(c)}
+    for side, dr in enumerate((1, -1)):
+        for rr in np.unique(fr):
+            t = trees.get(int(rr) + dr)
+            if t is None:
+                continue
+            rows = np.nonzero(fr == rr)[0]
+            dist, ii = t.query(fp[rows])
+            near = dist <= link_m
+            ends[side, rows[near]] = edge_cand[int(rr) + dr][ii[near]]
+    has = np.isfinite(ends[:, :, 0])
+    v = np.zeros_like(fp)
+    both = has[0] & has[1]
+    v[both] = ends[0, both] - ends[1, both]
+    for side in range(2):
+        only = has[side] & ~has[1 - side]
+        v[only] = ends[side, only] - fp[only]
+    nv = np.linalg.norm(v, axis=1)
+    good = nv >= 1e-6
+    axis = np.zeros_like(fp)
+    axis[good] = v[good] / nv[good, None]
+    return axis, good
 
 
 def _pca(pts: np.ndarray) -> np.ndarray:
@@ -247,8 +310,8 @@ def _pca(pts: np.ndarray) -> np.ndarray:
     return np.linalg.eigh(np.einsum("fki,fkj->fij", q, q))[1]
 
 
-def _surface_normals(fp: np.ndarray, fr: np.ndarray, win: np.ndarray, p: np.ndarray,
-                     r_all: np.ndarray, s: FeatureSettings) -> tuple[np.ndarray, np.ndarray]:
+def _surface_normals(fp: np.ndarray, fr: np.ndarray, win: np.ndarray, line_points: dict[int, np.ndarray],
+                     s: FeatureSettings) -> tuple[np.ndarray, np.ndarray]:
     """Normals (f, 3) of surface points and whether each is usable (f,).
 
     Shetty takes the 9 nearest neighbours, but on a spinning LiDAR the azimuth step is much finer
@@ -267,8 +330,8 @@ def _surface_normals(fp: np.ndarray, fr: np.ndarray, win: np.ndarray, p: np.ndar
     adj = np.full((2, f, k, 3), np.nan)
     lines = {}
     for rr in {int(r) + dr for r in np.unique(fr) for dr in (-1, 1)}:
-        pts = p[r_all == rr]
-        if len(pts) >= k:
+        pts = line_points.get(rr)
+        if pts is not None and len(pts) >= k:
             lines[rr] = (pts, cKDTree(pts))
     for side, dr in enumerate((-1, 1)):
         for rr in np.unique(fr):

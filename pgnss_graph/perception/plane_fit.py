@@ -40,7 +40,7 @@ def ransac_plane(points_m: np.ndarray, distance_m: float, iterations: int = 150,
         raise ValueError(f"a plane needs at least 3 points, got {n}")
     rng = np.random.default_rng(seed)
     tri = p[rng.integers(0, n, size=(iterations, 3))]
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(normal, axis=1)
     ok = norm > 1e-9
     if not ok.any():
@@ -48,16 +48,30 @@ def ransac_plane(points_m: np.ndarray, distance_m: float, iterations: int = 150,
     normal = normal[ok] / norm[ok, None]
     d = -np.einsum("ij,ij->i", normal, tri[ok, 0])
     score_pts = p[:: max(1, n // max_score_points)]
-    counts = (np.abs(score_pts @ normal.T + d) < distance_m).sum(axis=0)
+    dist = score_pts @ normal.T
+    dist += d
+    np.abs(dist, out=dist)
+    counts = np.count_nonzero(dist < distance_m, axis=0)
     best = int(np.argmax(counts))
-    plane = np.r_[normal[best], d[best]]
+    plane = np.append(normal[best], d[best])
     inl = np.nonzero(np.abs(p @ plane[:3] + plane[3]) < distance_m)[0]
     if len(inl) >= 3:  # least-squares refinement on the inliers
-        c = p[inl].mean(axis=0)
-        nrm = np.linalg.svd(p[inl] - c, full_matrices=False)[2][-1]
-        plane = np.r_[nrm, -nrm @ c]
+        q = p[inl]
+        c = q.mean(axis=0)
+        nrm = np.linalg.svd(q - c, full_matrices=False)[2][-1]
+        plane = np.append(nrm, -nrm @ c)
         inl = np.nonzero(np.abs(p @ plane[:3] + plane[3]) < distance_m)[0]
     return plane, inl
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (m, 3) arrays: ``np.cross``'s arithmetic without its axis
+    handling, which costs more than the product for the 150 rows of one fit."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 __all__ = ["ransac_plane"]

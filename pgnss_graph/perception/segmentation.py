@@ -84,9 +84,13 @@ def cluster_points(points: np.ndarray, cfg: SegmentationConfig) -> list[Cluster]
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)).voxel_down_sample(cfg.voxel_m)
     p = np.asarray(pc.points)
     labels = np.asarray(pc.cluster_dbscan(cfg.cluster_eps_m, cfg.cluster_min_points))
+    # each cluster's points in the cloud's order (a stable sort by label), without a pass over
+    # all points per cluster
+    order = np.argsort(labels, kind="stable")
+    starts = np.searchsorted(labels[order], np.arange(labels.max() + 2 if labels.size else 0))
     out = []
-    for lab in range(labels.max() + 1 if labels.size else 0):
-        q = p[labels == lab]
+    for lab in range(len(starts) - 1):
+        q = p[order[starts[lab]:starts[lab + 1]]]
         if len(q) < cfg.cluster_min_points:
             continue
         out.append(Cluster(q, upright_box(q)))
@@ -97,7 +101,11 @@ def upright_box(q: np.ndarray) -> np.ndarray:
     """Upright oriented box [x, y, z, roll, pitch, yaw, len, wid, hei] of points (n, 3)."""
     xy = q[:, :2] - q[:, :2].mean(axis=0)
     if len(q) >= 3:
-        _, vecs = np.linalg.eigh(np.cov(xy.T))
+        # np.cov(xy.T)'s arithmetic (it centres again), without its overhead
+        X = xy.T - xy.T.mean(axis=1, keepdims=True)
+        C = X @ X.T
+        C *= 1.0 / (len(q) - 1)
+        _, vecs = np.linalg.eigh(C)
         major = vecs[:, -1]
     else:
         major = np.array([1.0, 0.0])

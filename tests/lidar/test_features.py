@@ -310,3 +310,72 @@ def test_kitti_scan_lines():
     road = su & (np.abs(feats.points[:, 2] + 1.73) < 0.15) & (feats.range_m < 20)
     tilt = _angle_deg(feats.axis[road], np.array([0.0, 0.0, 1.0]))
     assert road.sum() > 100 and np.median(tilt) < 5.0
+
+
+def _reference_selection(points, ring, s):
+    """The feature selection written out line by line, point by point: the curvature from the
+    explicit sum over each point's 2w neighbours (not cumulative sums), the range-jump and
+    grazing exclusions pair by pair, and the greedy choice per azimuth sector. Returns the
+    chosen (point, kind) pairs in the order lines, sectors and kinds are visited."""
+    w = s.half_window
+    rng_m = np.linalg.norm(points, axis=1)
+    keep = (rng_m >= s.min_range_m) & (rng_m <= s.max_range_m)
+    points, ring = points[keep], ring[keep]
+    chosen = []
+    cos_limit = 1.0 / np.cos(np.radians(s.max_incidence_deg))
+    for r in sorted(set(ring.tolist())):
+        x = points[ring == r]
+        az = np.arctan2(x[:, 1], x[:, 0])
+        o = np.argsort(az, kind="stable")
+        x, az = x[o], az[o]
+        n = len(x)
+        if n < 4 * (2 * w + 1):
+            continue
+        d = np.linalg.norm(x, axis=1)
+        jump = [abs(d[j + 1] - d[j]) > s.max_range_jump * min(d[j], d[j + 1]) for j in range(n - 1)]
+        steep = []
+        for j in range(n - 1):
+            normal_gap = min(d[j], d[j + 1]) * (az[j + 1] - az[j])
+            steep.append(normal_gap > 0 and np.linalg.norm(x[j + 1] - x[j]) / normal_gap > cos_limit)
+        curv = {}
+        for i in range(w, n - w):
+            if any(jump[max(i - w, 0):min(i + w, n - 1)]):
+                continue
+            if 1 <= i <= n - 2 and steep[i - 1] and steep[i]:
+                continue
+            diff = sum(x[i] - x[j] for j in range(i - w, i + w + 1) if j != i)
+            curv[i] = np.linalg.norm(diff) / (2 * w * d[i])
+        sector = {i: min(int((az[i] + np.pi) / (2 * np.pi) * 4), 3) for i in curv}
+        taken = set()
+        for sec in range(4):
+            cand = sorted((i for i in curv if sector[i] == sec), key=lambda i: curv[i])
+            for kind, order, limit in ((EDGE, cand[::-1], s.n_edge_per_sector),
+                                       (SURFACE, cand, s.n_surface_per_sector)):
+                got = 0
+                for q in order:
+                    if got >= limit or (kind == EDGE and curv[q] <= s.edge_min_curvature) \
+                            or (kind == SURFACE and curv[q] >= s.surface_max_curvature):
+                        break
+                    if q in taken:
+                        continue
+                    chosen.append((x[q], kind))
+                    taken.update(range(q - w, q + w + 1))
+                    got += 1
+    return chosen
+
+
+def test_the_selection_is_the_line_by_line_one():
+    """The vectorised pass over all lines chooses what the per-point reference chooses, in the
+    same order; only points without a usable normal or edge direction are then dropped."""
+    scan = cast(corner_scene(), n_rings=16, n_cols=900, noise_m=0.01, seed=3)
+    shuffled = np.random.default_rng(1).permutation(len(scan.points))  # the scan's order must not matter
+    pts, ring = scan.points[shuffled], scan.ring[shuffled]
+    ref = _reference_selection(pts, ring, EDGE_SETTINGS)
+    got = extract_features(pts, ring, EDGE_SETTINGS)
+    assert len(got) >= 0.5 * len(ref) and len(got) > 50
+    k = 0  # got must be a subsequence of ref, kinds included
+    for p, kind in zip(got.points, got.kind):
+        while k < len(ref) and not (np.array_equal(ref[k][0], p) and ref[k][1] == kind):
+            k += 1
+        assert k < len(ref), "a chosen point the reference did not choose, or out of order"
+        k += 1

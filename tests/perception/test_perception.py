@@ -148,3 +148,32 @@ def test_real_hong_kong_scan_walls_and_skyplot(tmp_path):
     view = SkyView(edges, np.array(["G01"]), np.array([0.0]), np.array([1.2]), np.array([LOS]))
     out = skyplot(view, tmp_path / "scan.png", "UrbanNav HK scan")
     assert out.stat().st_size > 20_000
+
+
+def test_clusters_are_open3ds_dbscan_groups_with_their_boxes():
+    """Each cluster holds exactly the points Open3D's DBSCAN labels alike (in the cloud's order),
+    and its upright box is the rectangle the points were drawn in."""
+    from pgnss_graph.open3d_loader import open3d
+    from pgnss_graph.perception.segmentation import cluster_points
+
+    rng = np.random.default_rng(2)
+    yaw = np.radians(30.0)
+    R = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    car = np.c_[rng.uniform(-2.0, 2.0, (600, 1)), rng.uniform(-0.8, 0.8, (600, 1))] @ R.T + [10.0, 5.0]
+    car = np.c_[car, rng.uniform(-1.0, 0.5, 600)]
+    wall = np.c_[rng.uniform(-15.0, 15.0, 3000), np.full(3000, -9.0), rng.uniform(-1.5, 8.0, 3000)]
+    stray = rng.uniform(-40.0, 40.0, (5, 3))
+    pts = np.vstack([wall, car, stray])
+    cfg = SegmentationConfig()
+    got = cluster_points(pts, cfg)
+    pc = open3d().geometry.PointCloud(open3d().utility.Vector3dVector(pts)).voxel_down_sample(cfg.voxel_m)
+    p = np.asarray(pc.points)
+    lab = np.asarray(pc.cluster_dbscan(cfg.cluster_eps_m, cfg.cluster_min_points))
+    want = [p[lab == k] for k in range(lab.max() + 1) if (lab == k).sum() >= cfg.cluster_min_points]
+    assert len(got) == len(want) == 2
+    for c, q in zip(got, want):
+        assert np.array_equal(c.points, q)
+    box = next(c.box for c in got if c.length_m < 6.0)
+    assert box[6] == pytest.approx(4.0, abs=0.3) and box[7] == pytest.approx(1.6, abs=0.3)
+    assert np.degrees(box[5]) % 180.0 == pytest.approx(30.0, abs=2.0)
+    assert box[:2] == pytest.approx([10.0, 5.0], abs=0.2)

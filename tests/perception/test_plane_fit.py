@@ -41,3 +41,15 @@ def test_degenerate_input_is_a_clear_error():
     line = np.c_[np.arange(10.0), np.zeros(10), np.zeros(10)]
     with pytest.raises(ValueError, match="collinear"):
         ransac_plane(line, 0.1)
+
+
+def test_wall_extent_percentiles_are_numpys_bit_for_bit():
+    from pgnss_graph.perception.surfaces import percentiles_1_99
+
+    rng = np.random.default_rng(5)
+    for n in [1, 2, 3, 7, 100, 101, 1000, 2999]:
+        for _ in range(20):
+            a = rng.normal(0.0, rng.uniform(0.1, 50.0), n)
+            if n > 3:
+                a[: n // 3] = np.round(a[: n // 3], 1)  # ties, as quantised heights give
+            assert percentiles_1_99(a) == (np.percentile(a, 1), np.percentile(a, 99))
