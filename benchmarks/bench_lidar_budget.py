@@ -15,7 +15,8 @@ cut to ``--seconds`` and simulated once (cached). For each budget (none, then th
 - accuracy against the truth: the per-frame relative translation error of the odometry, and the
   match's horizontal error.
 
-The baseline, measured in the same run, is the run without a budget; ratios are against it.
+The baseline, measured in the same run, is the run without a budget; ratios are against it. The
+two take turns frame by frame (a shared machine's speed drifts during a run).
 
 Usage:  OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_lidar_budget.py [--scenario NAME] [--seconds S]
             [--frames N] [--match-every K]
@@ -87,11 +88,14 @@ def main() -> None:
     matcher = CityModelMatcher(ds.footprints, T_bl)
 
     rows = []
-    for name, budget in (("no budget (baseline)", None), (f"budget {DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS)):
-        live = LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget), LidarProducts(walls=True, scan=True),
-                         perception_configs=(SegmentationConfig(), SurfaceConfig()))
-        odo_s, per_s, match_s, match_err, pts = [], [], [], [], []
-        for i, ev in enumerate(events):
+    configs = (("no budget (baseline)", None), (f"budget {DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS))
+    lives = [LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget), LidarProducts(walls=True, scan=True),
+                       perception_configs=(SegmentationConfig(), SurfaceConfig())) for _, budget in configs]
+    stats = [{"odo": [], "per": [], "match": [], "err": [], "pts": []} for _ in configs]
+    # the configurations take turns frame by frame, so a change in the machine's speed during the
+    # run (a shared VM's CPU varies by a third) reaches both alike and the ratios stay fair
+    for i, ev in enumerate(events):
+        for (_name, budget), live, st in zip(configs, lives, stats):
             t1 = time.perf_counter()
             live.on_frame(ev)
             t2 = time.perf_counter()
@@ -99,18 +103,20 @@ def main() -> None:
             t3 = time.perf_counter()
             if le is None:
                 continue
-            odo_s.append(t2 - t1)
-            per_s.append(t3 - t2)
-            pts.append(len(thin_frame(ev.frame, budget).points))  # what the front end saw
+            st["odo"].append(t2 - t1)
+            st["per"].append(t3 - t2)
+            st["pts"].append(len(thin_frame(ev.frame, budget).points))  # what the front end saw
             if i % a.match_every == 0:
                 T_true = _pose_at(tum, le.t_ref_s)
                 guess = T_true.copy()
                 guess[:2, 3] += [1.5, -1.3]  # 2 m off, as a prediction is
                 t4 = time.perf_counter()
                 pm = matcher.match(i, le, np.eye(4), gtsam.Pose3(guess))
-                match_s.append(time.perf_counter() - t4)
+                st["match"].append(time.perf_counter() - t4)
                 if pm is not None and pm.ok:
-                    match_err.append(float(np.linalg.norm(pm.p_body_enu_m[:2] - T_true[:2, 3])))
+                    st["err"].append(float(np.linalg.norm(pm.p_body_enu_m[:2] - T_true[:2, 3])))
+    for (name, _budget), live, st in zip(configs, lives, stats):
+        odo_s, per_s, match_s, match_err, pts = st["odo"], st["per"], st["match"], st["err"], st["pts"]
         # odometry accuracy: consecutive registered frames against the truth
         P = live.poses.T_odom_lidar
         ts = live.poses.t_s

@@ -30,6 +30,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 from scipy.spatial import cKDTree
 
+from ..linalg import cross_rows
+
 SURFACE, EDGE = 0, 1
 
 
@@ -345,7 +347,7 @@ def _surface_normals(fp: np.ndarray, fr: np.ndarray, win: np.ndarray, line_point
     n_side = np.full((2, f, 3), np.nan)
     for side in range(2):
         v = adj[side].mean(axis=1) - fp  # NaN rows (no line within reach) stay NaN
-        c = np.cross(tangent, v)
+        c = cross_rows(tangent, v)
         nc = np.linalg.norm(c, axis=1)
         # the direction to the other line must leave the own line (not run along it)
         ok = np.isfinite(nc) & (nc > 0.2 * np.linalg.norm(v, axis=1))

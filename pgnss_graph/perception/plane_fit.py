@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..linalg import cross_rows
+
 
 def ransac_plane(points_m: np.ndarray, distance_m: float, iterations: int = 150, seed: int = 0,
                  max_score_points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
@@ -40,7 +42,7 @@ def ransac_plane(points_m: np.ndarray, distance_m: float, iterations: int = 150,
         raise ValueError(f"a plane needs at least 3 points, got {n}")
     rng = np.random.default_rng(seed)
     tri = p[rng.integers(0, n, size=(iterations, 3))]
-    normal = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal = cross_rows(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(normal, axis=1)
     ok = norm > 1e-9
     if not ok.any():
@@ -62,16 +64,6 @@ def ransac_plane(points_m: np.ndarray, distance_m: float, iterations: int = 150,
         plane = np.append(nrm, -nrm @ c)
         inl = np.nonzero(np.abs(p @ plane[:3] + plane[3]) < distance_m)[0]
     return plane, inl
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (m, 3) arrays: ``np.cross``'s arithmetic without its axis
-    handling, which costs more than the product for the 150 rows of one fit."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
 
 
 __all__ = ["ransac_plane"]

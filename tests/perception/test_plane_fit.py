@@ -53,3 +53,12 @@ def test_wall_extent_percentiles_are_numpys_bit_for_bit():
             if n > 3:
                 a[: n // 3] = np.round(a[: n // 3], 1)  # ties, as quantised heights give
             assert percentiles_1_99(a) == (np.percentile(a, 1), np.percentile(a, 99))
+
+
+def test_row_cross_products_are_numpys_bit_for_bit():
+    from pgnss_graph.linalg import cross_rows
+
+    rng = np.random.default_rng(6)
+    a, b = rng.normal(size=(500, 3)), 1e3 * rng.normal(size=(500, 3))
+    assert np.array_equal(cross_rows(a, b), np.cross(a, b))
+    assert np.array_equal(cross_rows(a[:1], b), np.cross(a[:1], b))  # a single row against many
