@@ -103,8 +103,8 @@ def test_method_notes_say_what_is_causal_and_what_looks_ahead():
     notes = A.METHOD_NOTES
     assert set(notes) == {"ls", "wls", "dgnss", "wls_nc", "fgo_batch_raw", "fgo_batch", "fgo_fixed_lag",
                           "fgo_fixed_lag_filter", "fusion_fixed_lag", "fusion_fixed_lag_filter", "fusion_batch",
-                          "ukf"}
-    for name in ("fgo_batch", "fgo_batch_raw", "fusion_batch"):
+                          "ukf", "ukf_smoothed"}
+    for name in ("fgo_batch", "fgo_batch_raw", "fusion_batch", "ukf_smoothed"):
         assert "looks ahead" in notes[name], name
     for name in ("fgo_fixed_lag", "fusion_fixed_lag", "ukf", "wls_nc"):
         assert "causal" in notes[name] and "looks ahead" not in notes[name], name

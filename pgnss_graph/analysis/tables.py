@@ -52,6 +52,8 @@ METHOD_NOTES: dict[str, str] = {
                     "(offline, looks ahead)",
     "ukf": "the reference unscented Kalman filter of Shetty & Gao (section VI) on the fusion "
            "navigator's front end (causal, zero-delay)",
+    "ukf_smoothed": "the UKF's pass smoothed offline (unscented Rauch-Tung-Striebel over the whole drive; "
+                    "looks ahead): the smoother the graph's smoothers are paired with",
 }
 
 

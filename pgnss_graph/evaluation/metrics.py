@@ -155,3 +155,45 @@ def error_stats(m: MatchedErrors) -> ErrorStats:
 def evaluate(estimate: Trajectory, truth: Trajectory, max_dt_s: float | None = None) -> ErrorStats:
     """Match and summarise in one call."""
     return error_stats(match(estimate, truth, max_dt_s))
+
+
+def epoch_error_table(matched: dict[str, MatchedErrors]) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """Every trajectory's horizontal error on one time base: the union of their evaluation epochs.
+
+    Returns
+    -------
+    t_gps_s : (n,) evaluation epochs (truth times), ascending;  names : the trajectories
+    h_err_m : (n, len(names)) horizontal error, metres; NaN where a trajectory has no solution
+        (or does not reach that epoch)
+    """
+    names = list(matched)
+    t = np.unique(np.concatenate([m.t_gps_s for m in matched.values()])) if names else np.zeros(0)
+    H = np.full((t.size, len(names)), np.nan)
+    for j, name in enumerate(names):
+        m = matched[name]
+        if m.t_gps_s.size == 0:
+            continue
+        i = np.searchsorted(t, m.t_gps_s)
+        h = m.horizontal_m
+        H[i, j] = np.where(m.available, h, np.nan)
+    return t, names, H
+
+
+def common_epoch_means(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray],
+                       tol_s: float = 1e-3) -> tuple[float, float, int]:
+    """Mean horizontal errors of two trajectories on the epochs both have a solution for.
+
+    ``a``, ``b``: (t_gps_s (n,), h_err_m (n,)) each (NaN: no solution). Returns (mean a, mean b,
+    number of common epochs); NaN means when there is none. What a like-for-like comparison needs
+    when one estimator starts later (a filter's static start) or drops epochs the other keeps:
+    each one's own mean is then over different, differently hard epochs.
+    """
+    ta, ha = (np.asarray(v, float) for v in a)
+    tb, hb = (np.asarray(v, float) for v in b)
+    ka, kb = np.round(ta / tol_s).astype(np.int64), np.round(tb / tol_s).astype(np.int64)
+    _, ia, ib = np.intersect1d(ka, kb, return_indices=True)
+    ok = np.isfinite(ha[ia]) & np.isfinite(hb[ib])
+    n = int(ok.sum())
+    if n == 0:
+        return float("nan"), float("nan"), 0
+    return float(ha[ia][ok].mean()), float(hb[ib][ok].mean()), n

@@ -15,7 +15,7 @@ from .metrics import MatchedErrors
 COLORS = {"ls": "#9e9e9e", "wls": "#1f77b4", "wls_nc": "#17becf", "dgnss": "#8c564b",
           "fgo_batch": "#d62728", "fgo_fixed_lag": "#ff7f0e", "fusion_batch": "#2ca02c",
           "fusion_fixed_lag": "#bcbd22", "ukf": "#9467bd", "fgo_fixed_lag_filter": "#f7b6d2",
-          "fusion_fixed_lag_filter": "#dbdb8d"}
+          "fusion_fixed_lag_filter": "#dbdb8d", "ukf_smoothed": "#c5b0d5"}
 
 
 def pyplot():

@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
+
+from .metrics import common_epoch_means
 
 #: the metrics a sweep summarises, and whether a smaller value is better
 METRICS: dict[str, bool] = {"h_mean_m": True, "h_p95_m": True, "availability": False}
@@ -138,7 +141,12 @@ def paired_comparison(a, b, lower_is_better: bool = True, level: float = 0.95) -
 
 
 
-def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: float = 0.95) -> dict:
+#: the paired metric on the epochs both sides have a solution for (see ``summarise``)
+COMMON = "h_mean_common_m"
+
+
+def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: float = 0.95,
+              epoch_errors: Callable[[dict], tuple[np.ndarray, np.ndarray] | None] | None = None) -> dict:
     """The sweep's statistics from its cell table.
 
     Parameters
@@ -149,6 +157,9 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
         a side ``'name [variant]'`` takes that variant's trajectory (a comparison across variants,
         e.g. ``('fgo_fixed_lag [graph.lag_s=5]', 'fgo_fixed_lag [graph.lag_s=20]')``), once per scenario
     level : confidence level
+    epoch_errors : row -> (t_gps_s (n,), horizontal error (n,), NaN: no solution) of that row's
+        trajectory, or None; given, each pair also compares the two on the epochs both have a
+        solution for (:data:`COMMON`: per seed, each side's mean over the shared epochs)
 
     Returns
     -------
@@ -177,7 +188,7 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
             if va is not None or vb is not None:
                 continue  # across variants: below, once per scenario
             if ta in by_traj and tb in by_traj:
-                pairs.append(_pair(sc, var, a, b, by_traj[ta], by_traj[tb], level))
+                pairs.append(_pair(sc, var, a, b, by_traj[ta], by_traj[tb], level, epoch_errors))
     scenarios = sorted({sc for sc, _ in groups})
     for a, b in pairings:
         (ta, va), (tb, vb) = parse_side(a), parse_side(b)
@@ -187,7 +198,7 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
         for sc in scenarios:
             ga, gb = groups.get((sc, va), {}), groups.get((sc, vb), {})
             if ta in ga and tb in gb:
-                pairs.append(_pair(sc, f"{va} vs {vb}", a, b, ga[ta], gb[tb], level))
+                pairs.append(_pair(sc, f"{va} vs {vb}", a, b, ga[ta], gb[tb], level, epoch_errors))
     return {"level": level, "means": means, "pairs": pairs}
 
 
@@ -201,13 +212,27 @@ def parse_side(side: str) -> tuple[str, str | None]:
     return side, None
 
 
-def _pair(sc: str, var: str, a: str, b: str, by_a: dict, by_b: dict, level: float) -> dict:
+def _pair(sc: str, var: str, a: str, b: str, by_a: dict, by_b: dict, level: float,
+          epoch_errors=None) -> dict:
     """The paired comparison of two trajectories' per-seed rows (``by_a``, ``by_b``: seed -> row)."""
     seeds = sorted(set(by_a) | set(by_b), key=lambda s: (s is None, s))
     entry = {"scenario": sc, "variant": var, "a": a, "b": b}
-    for m, lower in METRICS.items():
-        c = paired_comparison([_value(by_a.get(s), m) for s in seeds], [_value(by_b.get(s), m) for s in seeds],
-                              lower, level)
+    values = {m: ([_value(by_a.get(s), m) for s in seeds], [_value(by_b.get(s), m) for s in seeds], lower)
+              for m, lower in METRICS.items()}
+    if epoch_errors is not None:
+        va, vb, n_common = [], [], []
+        for s in seeds:
+            ea = epoch_errors(by_a[s]) if s in by_a else None
+            eb = epoch_errors(by_b[s]) if s in by_b else None
+            ma, mb, n = common_epoch_means(ea, eb) if ea is not None and eb is not None else (math.nan, math.nan, 0)
+            va.append(ma)
+            vb.append(mb)
+            n_common.append(n)
+        if any(n_common):
+            values[COMMON] = (va, vb, True)
+            entry["common_epochs"] = n_common
+    for m, (xa, xb, lower) in values.items():
+        c = paired_comparison(xa, xb, lower, level)
         entry[m] = {"n": c.n, "diff": _ci_dict(c.diff), "won": c.won, "lost": c.lost, "tied": c.tied,
                     "share_won": c.share_won, "p_value": c.p_value, "note": c.note}
     return entry
@@ -222,5 +247,5 @@ def _ci_dict(c: MeanCi) -> dict:
     return {"n": c.n, "mean": c.mean, "sd": c.sd, "lo": c.lo, "hi": c.hi}
 
 
-__all__ = ["METRICS", "WILCOXON_MIN_N", "MeanCi", "mean_ci", "PairedComparison", "paired_comparison",
+__all__ = ["COMMON", "METRICS", "WILCOXON_MIN_N", "MeanCi", "mean_ci", "PairedComparison", "paired_comparison",
            "summarise", "parse_side"]

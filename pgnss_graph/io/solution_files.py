@@ -189,3 +189,32 @@ def write_pos(path: str | Path, week: np.ndarray, tow_s: np.ndarray, status: np.
                     f"{sd[0]:8.4f} {sd[1]:8.4f} {sd[2]:8.4f} {sq(c[0, 1]):8.4f} {sq(c[1, 2]):8.4f} "
                     f"{sq(c[2, 0]):8.4f} {0.0:6.2f} {0.0:6.1f}\n")
     return Path(path)
+
+
+def write_epoch_errors(path: str | Path, t_gps_s: np.ndarray, names: list[str], h_err_m: np.ndarray) -> Path:
+    """``errors.csv`` of a run folder: one row per evaluation epoch (GPS seconds), one column of
+    horizontal error (m) per trajectory, empty where it has no solution (atomically)."""
+    with atomic_write(path) as f:
+        f.write(",".join(["t_gps_s"] + [f"{n}_h_err_m" for n in names]) + "\n")
+        for t, row in zip(t_gps_s, h_err_m):
+            f.write(",".join([f"{t:.4f}"] + ["" if not np.isfinite(v) else f"{v:.4f}" for v in row]) + "\n")
+    return Path(path)
+
+
+def read_epoch_errors(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """What :func:`write_epoch_errors` wrote: trajectory -> (t_gps_s (n,), h_err_m (n,), NaN
+    where none). Raises :class:`~pgnss_graph.errors.InputFileError` naming the file when it is
+    not such a table."""
+    from ..errors import InputFileError
+
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+        head = lines[0].split(",")
+        if head[0] != "t_gps_s" or not all(h.endswith("_h_err_m") for h in head[1:]):
+            raise ValueError(f"header {lines[0]!r} is not t_gps_s,<name>_h_err_m,...")
+        vals = np.array([[float(v) if v else np.nan for v in ln.split(",")] for ln in lines[1:]], float)
+        vals = vals.reshape(len(lines) - 1, len(head))
+    except (OSError, IndexError, ValueError) as exc:
+        raise InputFileError(path, f"not a per-epoch error table: {exc}") from exc
+    return {h[: -len("_h_err_m")]: (vals[:, 0], vals[:, j]) for j, h in enumerate(head) if j}

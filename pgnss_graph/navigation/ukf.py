@@ -24,7 +24,9 @@ import numpy as np
 
 from ..errors import PgnssError
 from ..estimators.ukf import Ukf, UkfSettings, earth_rate_enu
-from ..estimators.ukf.filter import UpdateInfo, chunks, initial_filter, receiver_clocks, snapshot_consistency
+from ..estimators.ukf.filter import (UpdateInfo, antenna_of, chunks, initial_filter, pose_of, receiver_clocks,
+                                     snapshot_consistency)
+from ..estimators.ukf.smoother import SmootherStep, rts_smooth
 from ..factors.geometry import ecef_T_enu
 from ..gnss.epochs import GnssEpoch
 from ..platform import Platform
@@ -93,6 +95,8 @@ class UkfNavigator:
         self.keep_records = True
         self._order = OrderChecker()
         self.outages = OutageBridge(front.bridge_gaps)
+        #: per epoch with a filter, what the offline smoother needs (k, step); see :meth:`smoothed`
+        self.smoother_steps: list[tuple[int, SmootherStep]] = []
 
     def push(self, ev: Event) -> list[NavEstimate]:
         """Consume one event: the graph navigator's contract (predicted states through outages)."""
@@ -174,6 +178,7 @@ class UkfNavigator:
         lever = self.lever
         just_started = False
         rel = None
+        prior = (None, None, None)  # this epoch's prediction, for the smoother (None: a start)
         if self.ukf is None:
             if np.isfinite(ep0.spp_ecef_m).all() and self._start_fix_ok(ep0):
                 self._buf.append((ep0.t_s, frame.to_enu(ep0.spp_ecef_m)))
@@ -194,6 +199,8 @@ class UkfNavigator:
                 return NavEstimate(k, ep0.t_s, "unavailable", latency_s=time.perf_counter() - t_start)
         else:
             self._predict(self._t_last, ep0.t_s)
+            prior = (self.ukf.x.copy(), self.ukf.P.copy(), self.ukf.transition)
+            self.ukf.transition = None
             if s.use_odometry and self.lidar is not None and self.ukf.has_clone:
                 rel = self.lidar.relative(self._last_k, self._t_last, k, ep0.t_s)
             self._t_last = ep0.t_s
@@ -241,6 +248,8 @@ class UkfNavigator:
         t = ep0.t_s
         if ep.sd_m is None and clocks and np.isfinite(next(iter(clocks.values()))):
             t = t - next(iter(clocks.values()))  # true time = nominal tag - receiver clock
+        self.smoother_steps.append((k, SmootherStep(*prior, ukf.x.copy(), ukf.P.copy())))
+        ukf.mark()  # the map from this posterior to the next prediction (the smoother's)
         ukf.clone_pose()
         self._last_k = k
         return NavEstimate(k, float(t), "fix" if ep.n else "predicted", False, frame.to_ecef(ant_enu),
@@ -361,10 +370,42 @@ class UkfNavigator:
         relative = (before.block_cov("p") + P_prev - Ppc - Ppc.T) + R @ rel.covariance_6x6[3:, 3:] @ R.T
         return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative, rel.free_frames)
 
-    def trajectory(self, name: str | None = None):
+    def smoothed(self) -> list[NavEstimate]:
+        """The history smoothed offline (unscented RTS over the whole pass,
+        :mod:`~pgnss_graph.estimators.ukf.smoother`): each epoch with a filter state gets its
+        smoothed pose, velocity and antenna covariance; the others are as the filter gave them.
+        Not causal: an epoch's estimate uses every later one."""
+        import dataclasses
+
+        ks = [k for k, _ in self.smoother_steps]
+        states = dict(zip(ks, rts_smooth([st for _, st in self.smoother_steps])))
+        frame = self.platform.frame
+        out = []
+        for est in self.history:
+            got = states.get(est.k)
+            if got is None or est.status == "unavailable":
+                out.append(est)
+                continue
+            x, P = got
+            ant_enu, ant_cov = antenna_of(x, P, self.lever)
+            pose = pose_of(x)
+            q = pose.rotation().toQuaternion()
+            out.append(dataclasses.replace(est, smoothed=True, antenna_ecef_m=frame.to_ecef(ant_enu),
+                                           pos_enu_m=np.asarray(pose.translation()),
+                                           quat_xyzw=np.array([q.x(), q.y(), q.z(), q.w()]),
+                                           vel_enu_m_s=x["v"].copy(), cov_antenna_enu_m2=ant_cov))
+        return out
+
+    def trajectory(self, name: str | None = None, smoothed: bool = False):
+        """The filter's trajectory (zero-delay, causal), or with ``smoothed`` the offline
+        unscented RTS smoothing of the same pass (:meth:`smoothed`; default name
+        ``<name>_smoothed``)."""
         from ..trajectory import Trajectory
 
-        tr = Trajectory.from_estimates(self.history, self.platform.frame, name or self.name)
+        if smoothed:
+            tr = Trajectory.from_estimates(self.smoothed(), self.platform.frame, name or self.name + "_smoothed")
+        else:
+            tr = Trajectory.from_estimates(self.history, self.platform.frame, name or self.name)
         tr.info.update(self.counts)
         tr.info["n_priors"] = self.counts["city_model"]
         tr.info["nis"] = {key: np.array(v) for key, v in self.nis.items()}

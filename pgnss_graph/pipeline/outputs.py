@@ -14,8 +14,8 @@ import yaml
 
 from .. import __version__
 from ..errors import OutputError
-from ..evaluation.metrics import ErrorStats, MatchedErrors, error_stats, match
-from ..io.solution_files import check_writable_folder, write_json
+from ..evaluation.metrics import ErrorStats, MatchedErrors, epoch_error_table, error_stats, match
+from ..io.solution_files import check_writable_folder, write_epoch_errors, write_json
 from ..navigation.nlos import decisions_per_record
 from .stages import Stages
 
@@ -24,7 +24,7 @@ log = logging.getLogger("pgnss_graph.run")
 #: online methods (causal) and offline ones (they look ahead), as the report states them
 ONLINE = ("fgo_fixed_lag", "fgo_fixed_lag_filter", "fusion_fixed_lag", "fusion_fixed_lag_filter", "ukf",
           "fgo_city_fixed_lag", "fgo_city_fixed_lag_filter", "wls_city")
-OFFLINE = ("fgo_batch", "fgo_batch_raw", "fusion_batch", "fgo_city_batch")
+OFFLINE = ("fgo_batch", "fgo_batch_raw", "fusion_batch", "fgo_city_batch", "ukf_smoothed")
 #: evaluation only: decisions taken at the true position
 ORACLE = ("wls_city_oracle", "fgo_city_fixed_lag_oracle", "fgo_city_batch_oracle")
 
@@ -146,6 +146,12 @@ class RunOutputs:
                 entry["availability"] = round(float(np.mean(r.available)), 4)
                 entry["n_epochs"] = int(len(r))
             methods_json[name] = entry
+        if matched:
+            # per epoch, for comparisons on the epochs two methods share (a filter's static
+            # start leaves out the hardest epochs: its own mean is over easier ones)
+            write_epoch_errors(out / "errors.csv", *epoch_error_table(matched))
+        else:
+            (out / "errors.csv").unlink(missing_ok=True)
         nlos_block, table2 = self._nlos(matched)
         metrics = {"dataset": data.name, "truth": data.truth_label if data.truth is not None else None,
                    "complete": not st.errors, "errors": dict(st.errors), "methods": methods_json,
@@ -447,8 +453,8 @@ class RunOutputs:
         pdir = self.plots_dir
         paths = [error_over_time(matched, pdir / "error_over_time.png", f"{data.name}: horizontal error"),
                  error_cdf(matched, pdir / "error_cdf.png", f"{data.name}: error CDF")]
-        duel = {n: matched[n] for n in ("ukf", "fusion_fixed_lag_filter", "fusion_fixed_lag", "fusion_batch")
-                if n in matched}
+        duel = {n: matched[n] for n in ("ukf", "ukf_smoothed", "fusion_fixed_lag_filter", "fusion_fixed_lag",
+                                        "fusion_batch") if n in matched}
         if "ukf" in duel and len(duel) > 1:
             # the filter the graph must beat, on the same measurements
             paths += [error_over_time(duel, pdir / "ukf_vs_graph_error.png", f"{data.name}: UKF vs factor graph"),

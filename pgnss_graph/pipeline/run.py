@@ -99,7 +99,7 @@ class RunPipeline:
                     keep = Method.FUSION_FIXED_LAG in want
                     self._try(st, ["fusion_fixed_lag"], lambda: self._online(st, "fusion", keep=keep))
                 if Method.UKF in want:
-                    self._try(st, ["ukf"], lambda: {"ukf": st.ukf().trajectory()})
+                    self._try(st, ["ukf"], lambda: self._ukf(st))
                 if Method.FUSION_BATCH in want:
                     self._try(st, ["fusion_batch"], lambda: {"fusion_batch": st.batch("fusion")})
         city = [m for m in CITY_METHODS if m in want]
@@ -127,6 +127,13 @@ class RunPipeline:
         if not keep:
             return {}
         return {nav.name: nav.trajectory(smoothed=True), nav.name + "_filter": nav.trajectory(smoothed=False)}
+
+    @staticmethod
+    def _ukf(st: Stages) -> dict:
+        """The filter's trajectory and its offline unscented RTS smoothing (the smoother the
+        graph's smoothers are paired with)."""
+        nav = st.ukf()
+        return {"ukf": nav.trajectory(), "ukf_smoothed": nav.trajectory(smoothed=True)}
 
     @staticmethod
     def _try(st: Stages, names: list[str], work):

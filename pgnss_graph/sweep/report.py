@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..evaluation.sweep_stats import METRICS
+from ..evaluation.sweep_stats import COMMON, METRICS
 from ..io.solution_files import atomic_write, write_json
 from .spec import SweepSpec
 
@@ -64,11 +64,14 @@ def summary_markdown(spec: SweepSpec, summary: dict, table: list[dict], failed: 
 def _pairs_table(pairs: list[dict]) -> list[str]:
     if not pairs:
         return []
-    lines = ["Paired per seed (a − b; a negative error difference: a better):", "",
+    lines = ["Paired per seed (a − b; a negative error difference: a better; "
+             f"{COMMON}: each side's mean error on the epochs both have a solution for):", "",
              "| a − b | metric | seeds | mean difference | a wins | Wilcoxon p | note |",
              "|---|---|---:|---:|---:|---:|---|"]
     for p in pairs:
-        for m in METRICS:
+        for m in [*METRICS, COMMON]:
+            if m not in p:
+                continue
             c = p[m]
             scale = 100.0 if m == "availability" else 1.0
             lines.append(f"| {p['a']} − {p['b']} | {m} | {c['n']} | {_ci(c['diff'], 2, scale)} | "

@@ -35,10 +35,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
+import numpy as np
+
 from .. import __version__
 from ..errors import ConfigError, OutputError, PgnssError
 from ..evaluation.sweep_stats import summarise
-from ..io.solution_files import atomic_write, check_writable_folder, write_json
+from ..io.solution_files import atomic_write, check_writable_folder, read_epoch_errors, write_json
 from .spec import Cell, SweepSpec, expand_cells
 
 log = logging.getLogger("pgnss_graph.sweep")
@@ -287,7 +289,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, scheduler: str 
             _run_cells(client, todo, out, runner, rows, failed, cells, spec, progress)
     table = _table(cells, rows)
     _write_table(out / "cells.csv", table)
-    summary = summarise(table, spec.pairings, spec.level)
+    summary = summarise(table, spec.pairings, spec.level, epoch_errors=EpochErrors(out))
     from .report import write_summary
 
     write_summary(out, spec, summary, table, failed)
@@ -335,6 +337,28 @@ def _run_cells(client, todo: list[Cell], out: Path, runner, rows, failed, cells,
                 log.error("%s: %s", c.label, failed[c.label])
             _write_table(out / "cells.csv", _table(cells, rows))  # results land as they finish
         progress(stage, done / total)
+
+
+class EpochErrors:
+    """A table row -> its trajectory's per-epoch horizontal errors, from the cell folder's
+    ``errors.csv`` (read once per folder; None where a folder has none, as one written before
+    the file existed)."""
+
+    def __init__(self, sweep_dir: Path) -> None:
+        self.sweep_dir = Path(sweep_dir)
+        self._cache: dict[str, dict | None] = {}
+
+    def __call__(self, row: dict) -> tuple[np.ndarray, np.ndarray] | None:
+        folder = str(row.get("folder") or "")
+        if folder not in self._cache:
+            path = self.sweep_dir / folder / "errors.csv"
+            try:
+                self._cache[folder] = read_epoch_errors(path) if folder and path.is_file() else None
+            except PgnssError as exc:
+                log.warning("%s", exc)  # the pair is then compared on its own means only
+                self._cache[folder] = None
+        got = self._cache[folder]
+        return None if got is None else got.get(str(row["trajectory"]))
 
 
 def _table(cells: list[Cell], rows: dict[Cell, list[dict]]) -> list[dict]:

@@ -473,6 +473,29 @@ def test_constructed_run_is_consistent_and_accurate():
     _check_consistency(6, anees, errs, inside=0.8)
 
 
+def test_smoothed_runs_are_more_accurate_and_still_consistent():
+    """The unscented RTS smoother over the same six runs: every run's error shrinks (measured:
+    to 0.31-0.76 of the filter's RMS), every available epoch stays available, and the smoothed
+    covariance is still consistent with its errors (ensemble NEES in the chi-square band;
+    measured 1.58, the filter's 2.20)."""
+    s = UkfSettings()
+    per_epoch = []
+    for seed in range(6):
+        run = _simulate(seed, duration_s=12.0, settings=s)
+        u, est = run_ukf(run, run.imu, s)
+        sm = u.trajectory(smoothed=True)
+        assert sm.source == "ukf_smoothed" and (sm.available == est.available).all()
+        ok = est.available
+        ef, _ = _errors(run, est)
+        es, cs = _errors(run, sm)
+        rms = [np.sqrt(np.mean(np.sum(e[ok][3:, :2] ** 2, axis=1))) for e in (ef, es)]
+        assert rms[1] < 0.8 * rms[0], rms
+        assert np.abs(es[ok][3:]).max() < 1.0
+        per_epoch.append(nees(es[ok], cs[ok]))
+    lo, hi = nees_band(6, 3)
+    assert lo < np.mean(per_epoch, axis=0)[3:].mean() < hi
+
+
 @pytest.mark.slow
 def test_constructed_runs_are_consistent_long():
     """Thirty runs of half a minute (measured: time-average 2.87, every epoch in [2.19, 3.94])."""

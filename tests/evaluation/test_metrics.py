@@ -129,3 +129,29 @@ def test_estimates_may_be_far_off_but_truth_and_points_may_not(tmp_path):
                           ("1e7,0,0", "from the ellipsoid"), ("22,nan,0", "not finite")):
         with pytest.raises(InputFileError, match=message):
             static_point(text)
+
+
+def test_epoch_error_table_round_trips_through_errors_csv(tmp_path):
+    """Two trajectories over different spans on one time base: each one's horizontal errors at
+    its epochs, empty where it has none; the file reads back to the same arrays."""
+    from pgnss_graph.evaluation.metrics import common_epoch_means, epoch_error_table
+    from pgnss_graph.io.solution_files import read_epoch_errors, write_epoch_errors
+
+    tr = _truth(20)
+    enu = FRAME.to_enu(tr.pos_ecef_m)
+    a = Trajectory(tr.t_gps_s.copy(), FRAME.to_ecef(enu + [3.0, 4.0, 0.0]), np.arange(20) >= 5)  # a late start
+    b = Trajectory(tr.t_gps_s[:12].copy(), FRAME.to_ecef(enu[:12] + [0.0, 1.0, 0.0]), np.ones(12, bool))
+    t, names, H = epoch_error_table({"a": match(a, tr), "b": match(b, tr)})
+    assert names == ["a", "b"] and t.size == 20
+    np.testing.assert_allclose(H[5:, 0], 5.0, atol=1e-6)
+    assert np.isnan(H[:5, 0]).all() and np.isnan(H[12:, 1]).all()
+    np.testing.assert_allclose(H[:12, 1], 1.0, atol=1e-6)
+    back = read_epoch_errors(write_epoch_errors(tmp_path / "errors.csv", t, names, H))
+    for j, n in enumerate(names):
+        np.testing.assert_allclose(back[n][0], t, atol=1e-4)
+        np.testing.assert_allclose(back[n][1], H[:, j], atol=1e-4)  # NaN where NaN
+    ma, mb, n = common_epoch_means(back["a"], back["b"])
+    assert n == 7 and ma == pytest.approx(5.0, abs=1e-3) and mb == pytest.approx(1.0, abs=1e-3)
+    (tmp_path / "bad.csv").write_text("time,a\n1,2\n")
+    with pytest.raises(InputFileError, match="bad.csv.*not a per-epoch error table"):
+        read_epoch_errors(tmp_path / "bad.csv")

@@ -117,3 +117,34 @@ def test_summarise_means_and_pairs_within_and_across_variants():
     assert len(across) == 1
     c = across[0]["h_mean_m"]
     assert c["n"] == 3 and c["won"] == 3 and c["diff"]["mean"] == pytest.approx(np.mean([-1.0, -1.4, -1.1]))
+
+
+def test_pairs_on_common_epochs_leave_out_the_epochs_one_side_lacks():
+    """A filter that starts late is compared with the graph on the epochs both have: per seed,
+    each side's mean over those (explicit arrays here), paired as any other metric."""
+    from pgnss_graph.evaluation.sweep_stats import COMMON, summarise
+
+    t = np.arange(10.0)
+    hard = np.r_[np.full(3, 20.0), np.ones(7)]  # the start-up epochs are the hard ones
+    per_epoch = {}
+    rows = []
+    for seed, off in ((1, 0.0), (2, 0.3), (3, -0.2)):
+        graph = hard + off
+        filt = np.r_[np.full(3, np.nan), 0.5 * np.ones(7)]  # no solution at the start
+        for traj, h in (("graph", graph), ("filter", filt)):
+            per_epoch[(seed, traj)] = (t + 1e-5, h)  # a time tag a few microseconds apart still matches
+            ok = np.isfinite(h)
+            rows.append({"scenario": "s", "variant": "v", "seed": seed, "trajectory": traj, "status": "ok",
+                         "h_mean_m": float(h[ok].mean()), "h_p95_m": float(np.percentile(h[ok], 95)),
+                         "availability": float(ok.mean())})
+    s = summarise(rows, [("graph", "filter")], epoch_errors=lambda r: per_epoch[(r["seed"], r["trajectory"])])
+    p = s["pairs"][0]
+    # on their own means the graph looks worse by ~6 m (its mean has the start in it) ...
+    assert p["h_mean_m"]["diff"]["mean"] == pytest.approx(np.mean([1 + 5.7 - 0.5 + o for o in (0.0, 0.3, -0.2)]))
+    # ... on the shared epochs it is 0.5 m + its offset worse, seed by seed
+    assert p[COMMON]["diff"]["mean"] == pytest.approx(np.mean([0.5, 0.8, 0.3]))
+    assert p["common_epochs"] == [7, 7, 7] and p[COMMON]["won"] == 0
+    # without per-epoch errors (or none shared) there is no such metric
+    assert COMMON not in summarise(rows, [("graph", "filter")])["pairs"][0]
+    none = summarise(rows, [("graph", "filter")], epoch_errors=lambda r: None)
+    assert COMMON not in none["pairs"][0]

@@ -11,6 +11,7 @@ import math
 import uuid
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pgnss_graph.evaluation.sweep_stats import mean_ci
@@ -74,6 +75,20 @@ def test_a_small_sweep_on_two_workers(tmp_path):
     pair = s["pairs"][0]
     assert (pair["a"], pair["b"]) == ("fgo_batch", "wls") and pair["h_mean_m"]["n"] == 2
     assert "cannot fall below" in pair["h_mean_m"]["note"]
+    # and on the epochs both have (each cell folder's errors.csv): the same two seeds, each side's
+    # mean over the shared epochs (here every epoch either has, as both start at once)
+    from pgnss_graph.evaluation.metrics import common_epoch_means
+    from pgnss_graph.io.solution_files import read_epoch_errors
+
+    common = []
+    for seed in (11, 12):
+        fa, fb = (next(r["folder"] for r in table if (r["seed"], r["trajectory"]) == (seed, n))
+                  for n in ("fgo_batch", "wls"))
+        ma, mb, n = common_epoch_means(read_epoch_errors(out / fa / "errors.csv")["fgo_batch"],
+                                       read_epoch_errors(out / fb / "errors.csv")["wls"])
+        assert n > 10
+        common.append(ma - mb)
+    assert pair["h_mean_common_m"]["diff"]["mean"] == pytest.approx(np.mean(common), abs=1e-3)
     assert (out / "means.png").stat().st_size > 1000
     assert "fgo_batch − wls" in (out / "summary.md").read_text()
     # a rerun recomputes nothing

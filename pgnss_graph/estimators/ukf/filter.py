@@ -170,14 +170,8 @@ class Ukf(SigmaPointFilter):
         return self.P[self.layout.tangent[a], self.layout.tangent[b or a]].copy()
 
     def antenna_enu(self, lever_arm_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Antenna position (3,) ENU and its covariance (3, 3): J P J^T with
-        J = [I (p), -R [l]x (theta)] (right perturbation)."""
-        lever = np.asarray(lever_arm_m, float)
-        R = self.x["theta"]
-        J = np.zeros((3, self.layout.dim))
-        J[:, self.layout.tangent["p"]] = np.eye(3)
-        J[:, self.layout.tangent["theta"]] = -R @ skew(lever)
-        return self.x["p"] + R @ lever, sym(J @ self.P @ J.T)
+        """Antenna position (3,) ENU and its covariance (3, 3) (:func:`antenna_of`)."""
+        return antenna_of(self.x, self.P, lever_arm_m)
 
     # -- prediction ---------------------------------------------------------------------------
     def process_noise(self, dt_s: float, imu: bool = True) -> np.ndarray:
@@ -367,6 +361,17 @@ class Ukf(SigmaPointFilter):
 # ---------------------------------------------------------------------------------------------
 # Initialisation
 # ---------------------------------------------------------------------------------------------
+def antenna_of(x: State, P: np.ndarray, lever_arm_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Antenna position (3,) ENU of a state and its covariance (3, 3): J P J^T with
+    J = [I (p), -R [l]x (theta)] (right perturbation)."""
+    lever = np.asarray(lever_arm_m, float)
+    R = x["theta"]
+    J = np.zeros((3, x.layout.dim))
+    J[:, x.layout.tangent["p"]] = np.eye(3)
+    J[:, x.layout.tangent["theta"]] = -R @ skew(lever)
+    return x["p"] + R @ lever, sym(J @ P @ J.T)
+
+
 def earth_rate_enu(frame: EnuFrame) -> np.ndarray:
     """(3,) Earth rotation rate in the ENU frame at the frame origin, rad/s."""
     lat, _, _ = ecef_to_geodetic(frame.origin_ecef_m)

@@ -182,6 +182,8 @@ class SigmaPointFilter:
         if self.P.shape != (layout.dim, layout.dim):
             raise ValueError(f"P must be ({layout.dim}, {layout.dim}), got {self.P.shape}")
         self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+        #: (dim, dim_mark) tangent map from the state at :meth:`mark` to the current one, or None
+        self.transition: np.ndarray | None = None
 
     # -- unscented transform ----------------------------------------------------------------
     def weights(self) -> tuple[np.ndarray, np.ndarray, float]:
@@ -211,14 +213,24 @@ class SigmaPointFilter:
         D = self.sigma_offsets()
         return D, self.layout.retract(self.x, D)
 
+    def mark(self) -> None:
+        """Start tracking :attr:`transition`: the map F with (tangent error now) ~ F (tangent
+        error at the mark) + noise, as a Rauch-Tung-Striebel smoother needs it between a posterior
+        and the next prediction. Predictions compose their statistical linearisation,
+        :meth:`augment` and :meth:`marginalize` their exact maps; an update ends the tracking (the
+        map would no longer be a prediction's)."""
+        self.transition = np.eye(self.layout.dim)
+
     def predict(self, f: Callable[[StateBatch], StateBatch], Q: np.ndarray) -> None:
         """Propagate sigma points through ``f`` (batched: StateBatch -> StateBatch) and add the
         tangent process noise ``Q`` (dim, dim)."""
         wm, wc, _ = self.weights()
-        _, X = self.sigma_points()
+        D, X = self.sigma_points()
         Y = f(X)
         mean = self.layout.mean(Y, wm, Y[0])
         dY = self.layout.local(Y, mean)
+        if self.transition is not None:
+            self.transition = _statistical_linearisation(D, dY) @ self.transition
         self.x = mean
         self.P = sym(dY.T @ (wc[:, None] * dY) + Q)
 
@@ -266,6 +278,7 @@ class SigmaPointFilter:
             if nis > chi2.ppf(gate_probability, nu.size):
                 return UpdateInfo(zhat, nu, S, nis, False, label)
         K = np.linalg.solve(S, Pxz.T).T
+        self.transition = None
         self.x = self.layout.retract(self.x, K @ nu)[0]
         self.P = sym(self.P - K @ S @ K.T)
         return UpdateInfo(zhat, nu, S, nis, True, label)
@@ -279,6 +292,8 @@ class SigmaPointFilter:
                   np.concatenate([self.x.rots, np.asarray(rots, float).reshape(-1, 3, 3)]))
         PJ = self.P @ J.T
         self.P = sym(np.block([[self.P, PJ], [PJ.T, J @ PJ]]))
+        if self.transition is not None:
+            self.transition = np.vstack([self.transition, J @ self.transition])
         self.layout, self.x = new, x
 
     def marginalize(self, names: Sequence[str]) -> None:
@@ -293,7 +308,21 @@ class SigmaPointFilter:
         vec = np.concatenate([self.x[b.name] for b in new.blocks if b.kind == "vec"]) if new.nv else np.zeros(0)
         rots = np.stack([self.x[b.name] for b in new.blocks if b.kind == "rot"]) if new.nr else np.zeros((0, 3, 3))
         self.P = self.P[np.ix_(keep, keep)]
+        if self.transition is not None:
+            self.transition = self.transition[keep]
         self.layout, self.x = new, State(new, vec, rots)
+
+
+def _statistical_linearisation(D: np.ndarray, dY: np.ndarray) -> np.ndarray:
+    """F (m, n) of one unscented prediction: Cov(x, y) = P F^T, from the sigma offsets D
+    (2n+1, n) = [0; L^T; -L^T] (L L^T = (n + lambda) P) and the propagated points' offsets dY
+    (2n+1, m). With the transform's weights, Cov(x, y) = L B / (n + lambda) for
+    B = (dY_+ - dY_-) / 2 (rows: sigma directions), so F L = B^T: F is the central difference of
+    the propagation along each sigma direction. Directions of zero variance (a clone the instant
+    it is made duplicates its source) are left out (least squares)."""
+    n = D.shape[1]
+    B = 0.5 * (dY[1:n + 1] - dY[n + 1:])
+    return np.linalg.lstsq(D[1:n + 1], B, rcond=1e-12)[0].T
 
 
 def sym(a: np.ndarray) -> np.ndarray:
