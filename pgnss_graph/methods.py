@@ -27,4 +27,19 @@ SNAPSHOT_METHODS = (Method.LS, Method.WLS, Method.DGNSS)
 #: city-model-aided GNSS without LiDAR (issue 13): the model's ray-cast decisions at the prediction
 CITY_METHODS = (Method.WLS_CITY, Method.FGO_CITY_BATCH, Method.FGO_CITY_FIXED_LAG)
 
-__all__ = ["Method", "SNAPSHOT_METHODS", "CITY_METHODS"]
+#: the trajectories a run of each method writes beyond the method's own name: an online
+#: navigator's zero-delay output, the UKF's offline smoothing, the batch on the uncorrected
+#: pseudoranges, the city methods' oracle (evaluation only, with a truth)
+_EXTRA = {Method.FGO_BATCH: ("fgo_batch_raw",), Method.FGO_FIXED_LAG: ("fgo_fixed_lag_filter",),
+          Method.FUSION_FIXED_LAG: ("fusion_fixed_lag_filter",), Method.UKF: ("ukf_smoothed",),
+          Method.WLS_CITY: ("wls_city_oracle",), Method.FGO_CITY_BATCH: ("fgo_city_batch_oracle",),
+          Method.FGO_CITY_FIXED_LAG: ("fgo_city_fixed_lag_filter", "fgo_city_fixed_lag_oracle")}
+
+
+def trajectories_of(method: Method | str) -> tuple[str, ...]:
+    """Names of the trajectories a run of ``method`` can write (``metrics.json`` keys)."""
+    m = Method(method)
+    return (m.value, *_EXTRA.get(m, ()))
+
+
+__all__ = ["Method", "SNAPSHOT_METHODS", "CITY_METHODS", "trajectories_of"]

@@ -7,11 +7,12 @@
 name: sweep_like_for_like
 scenarios: [run_short_test.yaml]
 seeds: [21, 22, 23, 24, 25, 26, 27, 28]
-methods: [fusion_fixed_lag, ukf]
+methods: [fusion_fixed_lag, fusion_batch, ukf]
 fixed:
   fusion.imu: true
 overrides:
   ukf.imu_grade: [null, dataset]
 pairings:
   - [fusion_fixed_lag_filter, ukf]   # filter vs filter, same sensors
+  - [fusion_batch, ukf_smoothed]     # smoother vs smoother, same sensors
   - [fusion_fixed_lag, ukf]          # the lag-smoothed graph vs the filter

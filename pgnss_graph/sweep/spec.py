@@ -37,7 +37,7 @@ from .. import __version__
 from ..config import DatasetKind, RunConfig, load_run_config
 from ..errors import ConfigError
 from ..evaluation.sweep_stats import parse_side
-from ..methods import Method
+from ..methods import Method, trajectories_of
 from ..sim.scenario import Scenario, builtin_or_path, format_validation_error, load_yaml_model, scenario_to_yaml
 
 #: the prefix of a dot path that sets a scenario field instead of a run-configuration one
@@ -273,9 +273,13 @@ def expand_cells(spec: SweepSpec, out_dir: str | Path, where: str = "sweep") -> 
                     key = hashlib.sha256(key_src.encode()).hexdigest()[:16]
                     cells.append(Cell(stem, seed_used, _label(combo), m.value, cfg, sc_file, sc_text, key))
     variants = {c.variant for c in cells}
+    written = sorted({t for m in spec.methods for t in trajectories_of(m)})
     for pair in spec.pairings:
         for side in pair:
-            _, var = parse_side(side)
+            name, var = parse_side(side)
+            if name not in written:
+                raise ConfigError(f"{where}: pairings: {side!r}: no method of the sweep writes a trajectory "
+                                  f"{name!r} (they write: {', '.join(written)})")
             if var is not None and var not in variants:
                 raise ConfigError(f"{where}: pairings: {side!r}: no variant {var!r} (the sweep's: "
                                   f"{', '.join(sorted(variants))})")

@@ -11,6 +11,7 @@ import yaml
 
 from pgnss_graph.errors import ConfigError
 from pgnss_graph.evaluation.sweep_stats import parse_side
+from pgnss_graph.methods import trajectories_of
 from pgnss_graph.sim.scenario import load_scenario
 from pgnss_graph.sweep import expand_cells, load_sweep
 
@@ -103,6 +104,15 @@ def test_the_shipped_sweeps_expand(tmp_path):
         spec, where = load_sweep(name)
         cells = expand_cells(spec, tmp_path / name, str(where))
         assert len({c.seed for c in cells}) >= 8 and spec.pairings
-        traj = {m.value for m in spec.methods} | {m.value + "_filter" for m in spec.methods}
+        traj = {t for m in spec.methods for t in trajectories_of(m)}
         names = [parse_side(x)[0] for pair in spec.pairings for x in pair]
         assert all(n in traj for n in names), spec.pairings
+
+
+def test_a_pairing_no_method_writes_is_refused(tmp_path):
+    p = tmp_path / "s.yaml"
+    p.write_text("name: s\nscenarios: [run_short_test.yaml]\nseeds: [1]\nmethods: [wls, ukf]\n"
+                 "pairings: [[ukf_smoothed, wls], [fusion_batch, ukf]]\n")
+    spec, where = load_sweep(p)
+    with pytest.raises(ConfigError, match="'fusion_batch': no method of the sweep writes"):
+        expand_cells(spec, tmp_path / "o", str(where))
