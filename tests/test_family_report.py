@@ -22,7 +22,7 @@ def _run(tmp_path, name, h, corrected, complete=True):
 
 
 GOOD = {"wls": 20.0, "wls_nc": 15.0, "fgo_batch": 2.0, "fgo_fixed_lag": 2.5, "fusion_batch": 1.0,
-        "fusion_fixed_lag": 1.3, "fusion_fixed_lag_filter": 1.5, "ukf": 1.8}
+        "fusion_fixed_lag": 1.3, "fusion_fixed_lag_filter": 1.5, "ukf": 1.8, "ukf_smoothed": 1.2}
 
 
 def test_a_member_that_meets_every_bound(tmp_path):
@@ -36,9 +36,10 @@ def test_each_bound_can_fail(tmp_path):
     r = read_member(_run(tmp_path, "b", bad, {"wls": 20.0, "wls_nc": 18.0}))
     assert r.checks == {"wls_nc <= 0.85 wls (corrected epochs)": False, "fusion_batch <= 1.2 m": False,
                         "fusion_fixed_lag <= 1.4 m": False, "fusion_batch < ukf": True,
-                        "fusion_fixed_lag (zero delay) < ukf": False}
+                        "fusion_fixed_lag (zero delay) < ukf": False, "fusion_batch < ukf_smoothed": False}
     text = family_table([r])
-    assert "| family_b |" in text and text.count("**missed**") == 4
+    assert "| family_b |" in text and text.count("**missed**") == 5
+    assert "| 1.80 (1.20) |" in text  # the UKF with its smoothing
 
 
 def test_missing_figures_are_not_passed_off(tmp_path):

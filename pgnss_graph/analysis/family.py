@@ -8,7 +8,9 @@ reads the run folders ``pgnss run`` wrote (``metrics.json``) and checks, per mem
 
 - ``wls_nc`` <= 0.85 x ``wls`` (2D mean) on the epochs where a correction was applied;
 - ``fusion_batch`` <= 1.2 m and ``fusion_fixed_lag`` <= 1.4 m (2D mean);
-- the graph ahead of the UKF (``fusion_fixed_lag`` zero-delay and ``fusion_batch`` against ``ukf``).
+- the graph ahead of the UKF (``fusion_fixed_lag`` zero-delay and ``fusion_batch`` against ``ukf``),
+  and, like for like, the graph's offline smoother ahead of the UKF's (``fusion_batch`` against
+  ``ukf_smoothed``).
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ def read_member(run_dir: Path) -> FamilyRow:
         return None if v is None else float(v)
 
     names = ("wls", "wls_nc", "fgo_batch", "fgo_fixed_lag", "fusion_batch", "fusion_fixed_lag",
-             "fusion_fixed_lag_filter", "ukf")
+             "fusion_fixed_lag_filter", "ukf", "ukf_smoothed")
     ne = m.get("nlos_epochs", {}) or {}
     corrected = {k: (None if k not in ne else float(ne[k]["h_mean_m"])) for k in ("wls", "wls_nc")}
     nl = m.get("nlos") or {}
@@ -87,7 +89,9 @@ def check(row: FamilyRow) -> dict[str, bool | None]:
             "fusion_batch <= 1.2 m": le(hm.get("fusion_batch"), FUSION_BATCH_MAX_M),
             "fusion_fixed_lag <= 1.4 m": le(hm.get("fusion_fixed_lag"), FUSION_FIXED_LAG_MAX_M),
             "fusion_batch < ukf": le(hm.get("fusion_batch"), hm.get("ukf")),
-            "fusion_fixed_lag (zero delay) < ukf": le(hm.get("fusion_fixed_lag_filter"), hm.get("ukf"))}
+            "fusion_fixed_lag (zero delay) < ukf": le(hm.get("fusion_fixed_lag_filter"), hm.get("ukf")),
+            # like for like: offline smoother against offline smoother
+            "fusion_batch < ukf_smoothed": le(hm.get("fusion_batch"), hm.get("ukf_smoothed"))}
 
 
 def family_table(rows: list[FamilyRow]) -> str:
@@ -97,7 +101,7 @@ def family_table(rows: list[FamilyRow]) -> str:
         return "-" if v is None else fmt.format(v)
 
     lines = ["| member | wls (avail.) | wls_nc / wls, corrected epochs | NLOS P / R | fgo_batch | fgo_fixed_lag | "
-             "fusion_batch | fusion_fixed_lag (zero-delay) | ukf |",
+             "fusion_batch | fusion_fixed_lag (zero-delay) | ukf (smoothed) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         hm = r.h_mean_m
@@ -106,7 +110,7 @@ def family_table(rows: list[FamilyRow]) -> str:
             f"{f(r.corrected['wls_nc'])} / {f(r.corrected['wls'])} = {f(r.wls_nc_ratio)} ({r.n_corrected_epochs}) | "
             f"{f(r.nlos_precision)} / {f(r.nlos_recall)} | {f(hm['fgo_batch'])} | {f(hm['fgo_fixed_lag'])} | "
             f"{f(hm['fusion_batch'])} | {f(hm['fusion_fixed_lag'])} ({f(hm['fusion_fixed_lag_filter'])}) | "
-            f"{f(hm['ukf'])} |")
+            f"{f(hm['ukf'])} ({f(hm['ukf_smoothed'])}) |")
     lines += ["", "| member | " + " | ".join(rows[0].checks) + " |", "|---|" + "---|" * len(rows[0].checks)]
     for r in rows:
         lines.append(f"| {r.name} | " + " | ".join({True: "met", False: "**missed**", None: "-"}[v]

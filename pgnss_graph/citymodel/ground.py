@@ -37,13 +37,36 @@ class GroundModel:
         self.flat = bool(len(self.base) == 0 or np.ptp(self.base) == 0.0)
 
     def height_m(self, xy: np.ndarray) -> np.ndarray:
-        """(m,) ground heights at points (m, 2) (or (m, 3), z ignored); 0 without footprints."""
+        """(m,) ground heights at points (m, 2) (or (m, 3), z ignored); 0 without footprints.
+
+        A point farther than ``REACH`` x ``scale_m`` from every footprint gets the weighted mean
+        of its neighbours' bases (no surface is known there; a local quadric extrapolated that
+        far is meaningless, and its normal equations stop being solvable: a scan placed 8,900 km
+        away by a diverged ICP made them singular). A non-finite point gets NaN.
+        """
         q = np.atleast_2d(np.asarray(xy, float))[:, :2]
         if self._tree is None:
             return np.zeros(len(q))
         if self.flat or self.k < 3:
             return np.full(len(q), float(np.median(self.base)))
-        d, i = self._tree.query(q, k=self.k)
+        out = np.full(len(q), np.nan)
+        fin = np.isfinite(q).all(axis=1)
+        d, i = self._tree.query(q[fin], k=self.k)
+        near = d[:, 0] <= REACH * self.scale_m
+        h = np.full(len(d), float(np.median(self.base)))  # beyond floating point's reach (d = inf)
+        far = ~near & np.isfinite(d).all(axis=1)
+        if far.any():
+            # weights relative to the nearest neighbour's: they do not underflow however far
+            df, i_f = d[far], i[far]
+            w = (1.0 + (df[:, :1] / self.scale_m) ** 2) / (1.0 + (df / self.scale_m) ** 2)
+            h[far] = (w * self.base[i_f]).sum(axis=1) / w.sum(axis=1)
+        if near.any():
+            h[near] = self._local_fit(q[fin][near], d[near], i[near])
+        out[fin] = h
+        return out
+
+    def _local_fit(self, q: np.ndarray, d: np.ndarray, i: np.ndarray) -> np.ndarray:
+        """The local weighted least-squares surface's height at each point (its constant term)."""
         w = 1.0 / (1.0 + (d / self.scale_m) ** 2)
         dx = (self.centre[i] - q[:, None, :]) / self.scale_m  # (m, k, 2), origin at the query point
         cols = [np.ones(i.shape), dx[..., 0], dx[..., 1]]
@@ -59,3 +82,7 @@ class GroundModel:
             N[:, j, j] += ridge
         rhs = AtW @ self.base[i][:, :, None]
         return np.linalg.solve(N, rhs)[:, 0, 0]
+
+
+#: beyond this many ``scale_m`` from the nearest footprint the ground is the neighbours' mean base
+REACH = 5.0

@@ -47,3 +47,19 @@ def test_scan_matching_ground_follows_the_slope():
     assert np.max(np.abs(pts[:, 2] - _plane(pts[:, :2]))) < 1e-3
     up = np.array([-0.06, 0.025, 1.0]) / np.linalg.norm([-0.06, 0.025, 1.0])
     assert np.allclose(nrm, up, atol=1e-4)
+
+
+def test_far_and_non_finite_points_get_a_height_not_an_error():
+    """A diverged registration can put a scan thousands of kilometres away: the ground there is
+    the neighbours' weighted mean base (explicit: every neighbour is equally far, so their plain
+    mean), never a singular solve; NaN in, NaN out; within reach the local fit is unchanged."""
+    fps = _blocks(_plane)
+    g = GroundModel(fps)
+    q = np.array([[8.86e6, 2.36e5], [np.nan, 0.0], [100.0, 80.0], [-1e300, 1e300]])
+    h = g.height_m(q)
+    bases = np.array([f.base_m for f in fps])
+    near20 = np.argsort(np.linalg.norm(g.centre - q[0], axis=1))[:20]
+    assert h[0] == np.float64(h[0]) and abs(h[0] - bases[near20].mean()) < 1e-3
+    assert np.isnan(h[1]) and np.isfinite(h[3])
+    assert abs(h[2] - _plane(q[2])) < 1e-3
+    assert bases.min() <= h[3] <= bases.max()

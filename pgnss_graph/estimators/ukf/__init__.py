@@ -71,15 +71,21 @@ neglected, as usual for error-state filters with small corrections.
 
 Innovation gating: each update can be rejected by its normalised innovation squared
 (``gate_probability``); the GNSS updates then exclude the worst satellite and retry.
+
+Offline, :mod:`.smoother` smooths a pass of the filter (unscented Rauch-Tung-Striebel): between a
+posterior and the next prediction the filter tracks :attr:`SigmaPointFilter.transition` (the
+statistical linearisation of each unscented prediction, the exact maps of the clone), which is
+all the smoother needs beside the filter's own predictions and posteriors.
 """
 
 from .filter import (CLONE_BLOCKS, GRAVITY_ENU_M_S2, NAV_BLOCKS, DifferencedModel, Ukf, clone_pose_of,
                      differenced_model, earth_rate_enu, pose_of, roll_pitch_from_gravity)
 from .settings import UkfSettings
 from .sigma_points import Block, SigmaPointFilter, State, StateBatch, StateLayout, UpdateInfo, vector_layout
+from .smoother import SmootherStep, rts_smooth
 from .so3 import rotation_mean, so3_exp, so3_log
 
 __all__ = ["UkfSettings", "Ukf", "SigmaPointFilter", "StateLayout", "State", "StateBatch", "Block",
            "UpdateInfo", "DifferencedModel", "differenced_model", "rotation_mean", "so3_exp", "so3_log",
            "vector_layout", "pose_of", "clone_pose_of", "roll_pitch_from_gravity", "earth_rate_enu",
-           "GRAVITY_ENU_M_S2", "NAV_BLOCKS", "CLONE_BLOCKS"]
+           "GRAVITY_ENU_M_S2", "NAV_BLOCKS", "CLONE_BLOCKS", "SmootherStep", "rts_smooth"]
