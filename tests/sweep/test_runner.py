@@ -176,6 +176,7 @@ def test_a_lost_worker_costs_only_its_cell_and_an_existing_cluster_is_used(tmp_p
 
     spec, path = tiny_spec(tmp_path)
     spec.methods = spec.methods[:1]  # wls: 2 cells
+    spec.pairings = []  # fgo_batch - wls has no fgo_batch now (a pairing no method writes is refused)
     out = tmp_path / "sweep"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         res = run_sweep(spec, out, scheduler=cluster.scheduler_address, where=str(path),
