@@ -92,6 +92,8 @@ class UkfNavigator:
         self._builder = GnssGraphBuilder(front.graph, platform.frame, platform.lever_arm_m, list(platform.systems))
         self.history: list[NavEstimate] = []
         self.records: list[EpochRecord] = []
+        #: keep what the offline passes need (epoch records, the smoother's steps); a long live
+        #: stream that wants neither can turn it off (memory then stays flat)
         self.keep_records = True
         self._order = OrderChecker()
         self.outages = OutageBridge(front.bridge_gaps)
@@ -195,7 +197,7 @@ class UkfNavigator:
                     self.init_info["inconsistent_fixes"] = self._inconsistent
                     just_started = True
             if self.ukf is None:
-                self.records.append(EpochRecord(k, None, ep0, None, None, rel, None, None, None))
+                self._record(EpochRecord(k, None, ep0, None, None, rel, None, None, None))
                 return NavEstimate(k, ep0.t_s, "unavailable", latency_s=time.perf_counter() - t_start)
         else:
             self._predict(self._t_last, ep0.t_s)
@@ -236,7 +238,7 @@ class UkfNavigator:
                 rel = None
         self._updates(ep, k, pm, lost, just_started)
         ukf = self.ukf
-        self.records.append(EpochRecord(k, k, ep0, ep, dec, rel, pm, le, d_ep_fr, verdict))
+        self._record(EpochRecord(k, k, ep0, ep, dec, rel, pm, le, d_ep_fr, verdict))
         if not (np.isfinite(ukf.P).all() and np.isfinite(ukf.x.vec).all()):
             self.counts["resets"] += 1  # diverged: start again from the next epochs' GNSS
             self.ukf, self._buf, self._last_k = None, [], -1
@@ -248,8 +250,9 @@ class UkfNavigator:
         t = ep0.t_s
         if ep.sd_m is None and clocks and np.isfinite(next(iter(clocks.values()))):
             t = t - next(iter(clocks.values()))  # true time = nominal tag - receiver clock
-        self.smoother_steps.append((k, SmootherStep(*prior, ukf.x.copy(), ukf.P.copy())))
-        ukf.mark()  # the map from this posterior to the next prediction (the smoother's)
+        if self.keep_records:
+            self.smoother_steps.append((k, SmootherStep(*prior, ukf.x.copy(), ukf.P.copy())))
+            ukf.mark()  # the map from this posterior to the next prediction (the smoother's)
         ukf.clone_pose()
         self._last_k = k
         return NavEstimate(k, float(t), "fix" if ep.n else "predicted", False, frame.to_ecef(ant_enu),
@@ -370,6 +373,10 @@ class UkfNavigator:
         relative = (before.block_cov("p") + P_prev - Ppc - Ppc.T) + R @ rel.covariance_6x6[3:, 3:] @ R.T
         return gate.test(k, rel.degeneracy, n_meas, fix, odo, motion, relative, rel.free_frames)
 
+    def _record(self, r: EpochRecord) -> None:
+        if self.keep_records:
+            self.records.append(r)
+
     def smoothed(self) -> list[NavEstimate]:
         """The history smoothed offline (unscented RTS over the whole pass,
         :mod:`~pgnss_graph.estimators.ukf.smoother`): each epoch with a filter state gets its
@@ -377,6 +384,8 @@ class UkfNavigator:
         Not causal: an epoch's estimate uses every later one."""
         import dataclasses
 
+        if not self.keep_records and self.history:
+            raise PgnssError("the UKF kept no smoother steps (keep_records is off): nothing to smooth")
         ks = [k for k, _ in self.smoother_steps]
         states = dict(zip(ks, rts_smooth([st for _, st in self.smoother_steps])))
         frame = self.platform.frame

@@ -496,6 +496,25 @@ def test_smoothed_runs_are_more_accurate_and_still_consistent():
     assert lo < np.mean(per_epoch, axis=0)[3:].mean() < hi
 
 
+def test_a_navigator_that_keeps_nothing_has_the_same_filter_and_no_smoother():
+    """``keep_records`` off (a long live stream): the filter's estimates are the same, nothing
+    accumulates, and asking for the smoothing is a clear error."""
+    from pgnss_graph.errors import PgnssError
+
+    s = UkfSettings()
+    run = _simulate(1, duration_s=8.0, settings=s)
+    u, est = run_ukf(run, run.imu, s)
+    front = NavigatorSettings(lidar_nlos=False, city_model_priors=True)
+    lean = UkfNavigator(s, front, Platform(FRAME, LEVER_ARM_M, tuple(SYSTEMS), np.eye(4)), None, _FakeLidar(run),
+                        matcher=_FakeMatcher(run))
+    lean.keep_records = False
+    lean.run(replay([GnssEvent(e.t_s, e) for e in run.epochs], None, ImuStream.from_series(run.imu)))
+    assert not lean.records and not lean.smoother_steps and u.smoother_steps
+    np.testing.assert_array_equal(lean.trajectory().pos_ecef_m, est.pos_ecef_m)
+    with pytest.raises(PgnssError, match="keep_records is off"):
+        lean.trajectory(smoothed=True)
+
+
 @pytest.mark.slow
 def test_constructed_runs_are_consistent_long():
     """Thirty runs of half a minute (measured: time-average 2.87, every epoch in [2.19, 3.94])."""
