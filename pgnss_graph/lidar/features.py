@@ -247,8 +247,7 @@ def _scan_lines(p: np.ndarray, r_all: np.ndarray, rng: np.ndarray, s: FeatureSet
     win = cs[base[g] + pos[g] + w + 1] - cs[base[g] + pos[g] - w]
     curv = np.full(N, np.nan)
     curv[g] = np.linalg.norm(2 * w * x[g] - (win - x[g]), axis=1) / (2 * w * d[g])
-    same = np.zeros(max(N - 1, 0), bool)  # consecutive sorted points in the same line
-    same[:] = ring_sorted[1:] == ring_sorted[:-1]
+    same = ring_sorted[1:] == ring_sorted[:-1]  # consecutive sorted points in the same line
     jump = (np.abs(np.diff(d)) > s.max_range_jump * np.minimum(d[1:], d[:-1])) & same
     # a discontinuity between any two consecutive points of the window [i - w, i + w]
     cj = np.concatenate([[0], np.cumsum(jump)])
@@ -264,10 +263,10 @@ def _scan_lines(p: np.ndarray, r_all: np.ndarray, rng: np.ndarray, s: FeatureSet
         normal_gap = np.minimum(d[1:], d[:-1]) * np.diff(az)
         with np.errstate(divide="ignore", invalid="ignore"):
             steep = np.where(normal_gap > 0, gap / normal_gap, 1.0) > 1.0 / np.cos(np.radians(s.max_incidence_deg))
-        steep &= same
+        steep &= same  # a line's first and last points have a neighbour on one side only
         graze = np.zeros(N, bool)
         graze[1:-1] = steep[:-1] & steep[1:]
-        bad |= graze & (pos >= 1) & (pos <= n_line - 2)
+        bad |= graze
     valid = np.isfinite(curv) & ~bad
     sector = np.minimum(((az + np.pi) / (2 * np.pi) * 4).astype(int), 3)
     return _Lines(order, [int(r) for r in rings], starts.tolist(), ends.tolist(), x, curv, valid, sector)
