@@ -3,8 +3,10 @@ the per-frame point budget (``lidar/budget.py``), time and accuracy, on one core
 
 The data set: a scenario of the family (default ``family_supertall``: 64 beams over +-22.5 deg,
 1024 columns),
-cut to ``--seconds`` and simulated once (cached). For each budget (none, then the default
-32,768 points) the navigator's live LiDAR runs over the same frames:
+cut to ``--seconds`` and simulated once (cached). For each decimation (none; the default point
+budget of 32,768 points alone; the point budget with the default line caps of the wall detection
+and the feature selection, 32 lines: ``lidar/budget.py``) the navigator's live LiDAR runs over
+the same frames:
 
 - odometry: KISS-ICP (deskewed) and its point-to-plane information, per frame;
 - perception frame: wall detection, features and the match's scan grid of the frame
@@ -15,8 +17,8 @@ cut to ``--seconds`` and simulated once (cached). For each budget (none, then th
 - accuracy against the truth: the per-frame relative translation error of the odometry, and the
   match's horizontal error.
 
-The baseline, measured in the same run, is the run without a budget; ratios are against it. The
-two take turns frame by frame (a shared machine's speed drifts during a run).
+The baseline, measured in the same run, is the run without any decimation; ratios are against
+it. The configurations take turns frame by frame (a shared machine's speed drifts during a run).
 
 Usage:  OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_lidar_budget.py [--scenario NAME] [--seconds S]
             [--frames N] [--match-every K]
@@ -57,6 +59,7 @@ def main() -> None:
     import pgnss_graph as pg
     from pgnss_graph.config import RunConfig
     from pgnss_graph.lidar.budget import DEFAULT_MAX_POINTS, thin_frame
+    from pgnss_graph.lidar.features import FeatureSettings
     from pgnss_graph.lidar.odometry import OdometrySettings
     from pgnss_graph.navigation.lidar import LidarProducts, LiveLidar
     from pgnss_graph.navigation.matching import CityModelMatcher
@@ -88,14 +91,18 @@ def main() -> None:
     matcher = CityModelMatcher(ds.footprints, T_bl)
 
     rows = []
-    configs = (("no budget (baseline)", None), (f"budget {DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS))
+    # (name, point budget, line cap of the walls and the features)
+    configs = (("no decimation (baseline)", None, None), (f"{DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS, None),
+               (f"{DEFAULT_MAX_POINTS} points + 32 lines", DEFAULT_MAX_POINTS, 32))
     lives = [LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget), LidarProducts(walls=True, scan=True),
-                       perception_configs=(SegmentationConfig(), SurfaceConfig())) for _, budget in configs]
-    stats = [{"odo": [], "per": [], "match": [], "err": [], "pts": []} for _ in configs]
+                       feature_settings=FeatureSettings(max_lines=lines),
+                       perception_configs=(SegmentationConfig(max_lines=lines), SurfaceConfig()))
+             for _, budget, lines in configs]
+    stats = [{"odo": [], "per": [], "match": [], "err": [], "pts": [], "walls": [], "sig": []} for _ in configs]
     # the configurations take turns frame by frame, so a change in the machine's speed during the
     # run (a shared VM's CPU varies by a third) reaches both alike and the ratios stay fair
     for i, ev in enumerate(events):
-        for (_name, budget), live, st in zip(configs, lives, stats):
+        for (_name, budget, _lines), live, st in zip(configs, lives, stats):
             t1 = time.perf_counter()
             live.on_frame(ev)
             t2 = time.perf_counter()
@@ -106,6 +113,7 @@ def main() -> None:
             st["odo"].append(t2 - t1)
             st["per"].append(t3 - t2)
             st["pts"].append(len(thin_frame(ev.frame, budget).points))  # what the front end saw
+            st["walls"].append(len(le.walls.walls) if le.walls is not None else 0)
             if i % a.match_every == 0:
                 T_true = _pose_at(tum, le.t_ref_s)
                 guess = T_true.copy()
@@ -115,8 +123,10 @@ def main() -> None:
                 st["match"].append(time.perf_counter() - t4)
                 if pm is not None and pm.ok:
                     st["err"].append(float(np.linalg.norm(pm.p_body_enu_m[:2] - T_true[:2, 3])))
-    for (name, _budget), live, st in zip(configs, lives, stats):
+                    st["sig"].append(float(np.sqrt(np.trace(pm.cov_enu_m2[:2, :2]))))
+    for (name, _budget, _lines), live, st in zip(configs, lives, stats):
         odo_s, per_s, match_s, match_err, pts = st["odo"], st["per"], st["match"], st["err"], st["pts"]
+        walls, sig = np.mean(st["walls"]), (float(np.median(st["sig"])) if st["sig"] else float("nan"))
         # odometry accuracy: consecutive registered frames against the truth
         P = live.poses.T_odom_lidar
         ts = live.poses.t_s
@@ -130,17 +140,18 @@ def main() -> None:
         rows.append((name, float(np.mean(pts)), 1e3 * np.median(odo_s), 1e3 * np.median(per_s), 1e3 * np.median(front),
                      1e3 * np.median(match_s) if match_s else float("nan"), 100 * np.median(errs),
                      100 * np.percentile(errs, 95), float(np.median(match_err)) if match_err else float("nan"),
-                     f"{len(match_err)}/{len(match_s)}"))
+                     f"{len(match_err)}/{len(match_s)}", walls, sig))
     base = rows[0]
-    print(f"\n{'':28s} {'points':>7s} {'odometry':>9s} {'percept.':>9s} {'front end':>10s} {'ratio':>6s} "
+    print(f"\n{'':32s} {'points':>7s} {'odometry':>9s} {'percept.':>9s} {'front end':>10s} {'ratio':>6s} "
           f"{'match':>7s} {'ratio':>6s} {'odo err':>8s} {'p95':>6s} {'match err':>9s} {'accepted':>8s}")
-    print(f"{'':28s} {'':>7s} {'ms':>9s} {'ms':>9s} {'ms':>10s} {'':>6s} {'ms':>7s} {'':>6s} {'cm':>8s} {'cm':>6s} "
-          f"{'m':>9s}")
+    print(f"{'':32s} {'':>7s} {'ms':>9s} {'ms':>9s} {'ms':>10s} {'':>6s} {'ms':>7s} {'':>6s} {'cm':>8s} {'cm':>6s} "
+          f"{'m':>9s} {'':>8s} {'/frame':>6s} {'m':>7s}")
     for r in rows:
-        print(f"{r[0]:28s} {r[1]:7.0f} {r[2]:9.1f} {r[3]:9.1f} {r[4]:10.1f} {r[4] / base[4]:6.2f} {r[5]:7.1f} "
-              f"{r[5] / base[5]:6.2f} {r[6]:8.2f} {r[7]:6.2f} {r[8]:9.2f} {r[9]:>8s}")
+        print(f"{r[0]:32s} {r[1]:7.0f} {r[2]:9.1f} {r[3]:9.1f} {r[4]:10.1f} {r[4] / base[4]:6.2f} {r[5]:7.1f} "
+              f"{r[5] / base[5]:6.2f} {r[6]:8.2f} {r[7]:6.2f} {r[8]:9.2f} {r[9]:>8s} {r[10]:6.1f} {r[11]:7.2f}")
     per_epoch = max(int(round(sc.lidar.rate_hz / sc.gnss.rate_hz)), 1)
-    print("\nmedians over frames, one core; bounds (issue 17): front end <= 100 ms, match <= 150 ms")
+    print("\nmedians over frames, one core; bounds (issue 17): front end <= 100 ms, match <= 150 ms; walls: detected "
+          "per frame (mean); stated: the accepted matches' horizontal sigma (median)")
     print(f"the navigator runs the perception frame and the match once per GNSS epoch (1 in {per_epoch} frames): "
           "amortised per frame " + ", ".join(f"{r[0]} {r[2] + (r[3] + r[5]) / per_epoch:.1f} ms" for r in rows)
           + f" (10 Hz needs <= {1e3 / sc.lidar.rate_hz:.0f} ms)")

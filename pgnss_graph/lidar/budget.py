@@ -14,6 +14,17 @@ walls. The rule (``thin_frame``):
 - without a ring field, every k-th return in the frame's order (a spinning sensor's driver
   writes a column or a ring at a time; either way the thinning is uniform in azimuth).
 
+Two stages also cap the *lines* they work on, since their cost and output grow with the lines
+rather than the points: the wall detection (``SegmentationConfig.max_lines``) and the feature
+selection (``FeatureSettings.max_lines``) take every k-th line of a sensor with more than
+``max_lines`` (32, the sensor their defaults were chosen on), k = floor(lines / max_lines): the
+most thinning that leaves at least ``max_lines`` lines (``line_stride``, ``every_kth_line``; a
+floor, so a 64-beam sweep that starts mid-line and shows 65 runs is still thinned by 2). A
+64-beam frame within the point budget (every second column) then gives the wall detection every
+second line of those columns: walls and their top edges are still seen at 1.4 deg vertical
+spacing (as a 32-beam sensor over the same field sees them), from a quarter of the sensor's
+points. The odometry and the match's scan keep every line.
+
 The budget counts a frame's returns as they come, before the odometry's range limits
 (``OdometrySettings.min_range_m`` / ``max_range_m``). Written here because neither KISS-ICP nor
 Open3D thins by sensor column (their voxel filters do not bound the count).
@@ -52,6 +63,26 @@ def thin_indices(points: np.ndarray, ring: np.ndarray | None, max_points: int | 
     col = np.floor((az + np.pi) / (2 * np.pi) * cols).astype(np.int64)
     keep = np.nonzero(col % k == 0)[0]
     return keep
+
+
+def line_stride(n_lines: int, max_lines: int | None) -> int:
+    """k of the line caps (module docstring): lines whose number is a multiple of k are used
+    (1: every line)."""
+    if max_lines is None or max_lines <= 0:
+        return 1
+    return max(1, n_lines // max_lines)
+
+
+def every_kth_line(ring: np.ndarray | None, max_lines: int | None) -> np.ndarray | None:
+    """(n,) bool mask of the returns on the lines kept (None: all of them) for the ring (beam)
+    number of each return."""
+    if ring is None or max_lines is None:
+        return None
+    r = np.asarray(ring).astype(np.int64, copy=False)
+    k = line_stride(int(np.unique(r).size), max_lines)
+    if k == 1:
+        return None
+    return r % k == 0
 
 
 def thin_frame(fr: PointCloudFrame, max_points: int | None) -> PointCloudFrame:

@@ -4,6 +4,9 @@ Shetty & Gao eqs. (2)-(14), with the relations of DESIGN 5:
 
 - curvature per point along its ring (eq. 2, the LOAM form): c_i = ||sum_{j in S}(X_i - X_j)||
   / (|S| ||X_i||) over ``half_window`` neighbours on each side;
+- features are chosen on at most ``max_lines`` scan lines (every k-th line of a denser sensor,
+  k = floor(lines / max_lines); the normals and edge directions still use the lines next to
+  each chosen one, see ``FeatureSettings.max_lines``);
 - each ring split into 4 azimuth sectors; in each, the lowest-curvature points are surfaces and
   the highest are edges; the neighbours of a chosen point are suppressed; points next to a range
   discontinuity (occlusion boundaries, stray returns) and points on surfaces seen at grazing
@@ -31,6 +34,7 @@ from pydantic import BaseModel, ConfigDict
 from scipy.spatial import cKDTree
 
 from ..linalg import cross_rows
+from .budget import line_stride
 
 SURFACE, EDGE = 0, 1
 
@@ -52,6 +56,14 @@ class FeatureSettings(BaseModel):
     normal_max_disagreement_deg: float = 10.0  # normals from the line above and below must agree
     min_range_m: float = 2.0
     max_range_m: float = 80.0
+    # features are chosen per line and sector, so a 64- or 128-beam sensor gives two or four
+    # times the features of the 32-beam one the defaults and the covariance's scale were
+    # calibrated on: four times the cost of the normals, and (eq. 14 counts every feature as
+    # independent, which neighbouring lines on the same wall are not) a match stated twice as
+    # sure. Denser sensors choose on every k-th line (k = floor(lines / max_lines), ``lidar.budget``); their
+    # normals and edge directions still come from the lines right next to the chosen one.
+    # None: every line.
+    max_lines: int | None = 32
     a_u: float = 1e-3
     b_u: float = 1.0
     a_e: float = 1.0
@@ -148,10 +160,13 @@ def extract_features(points: np.ndarray, ring: np.ndarray | None = None,
     sel_ring: list[int] = []
     edge_cand = {}
     taken = np.zeros(len(x), bool)
+    stride = line_stride(len(L.rings), s.max_lines)
     for rr, a, b in zip(L.rings, L.starts, L.ends):
         if b - a < 4 * (2 * w + 1):
             continue
         edge_cand[rr] = x[a:b][valid[a:b] & (curv[a:b] > s.edge_min_curvature)]
+        if rr % stride:
+            continue  # a line between the chosen ones: only its edge candidates are used
         for sec in range(4):
             m = a + np.nonzero(valid[a:b] & (L.sector[a:b] == sec))[0]
             if m.size == 0:
@@ -278,7 +293,8 @@ def _edge_directions(fp: np.ndarray, fr: np.ndarray, edge_cand: dict[int, np.nda
     below (within ``link_m``), and whether each has one: through both neighbours when both are
     there, else from the point to the one there is."""
     ends = np.full((2, len(fp), 3), np.nan)
-    trees = {rr: cKDTree(c) for rr, c in edge_cand.items() if len(c)}
+    wanted = {int(r) + dr for r in np.unique(fr) for dr in (-1, 1)}
+    trees = {rr: cKDTree(c) for rr, c in edge_cand.items() if len(c) and rr in wanted}
     for side, dr in enumerate((1, -1)):
         for rr in np.unique(fr):
             t = trees.get(int(rr) + dr)

@@ -148,7 +148,7 @@ class LiveLidar(_LidarBase):
                      if odometry else None)
         if self._odo is not None:
             self.poses = self._odo.poses
-        self._latest: tuple | None = None  # (index, stamp_s, t_ref_s, raw points, deskewed, ring)
+        self._latest: tuple | None = None  # (index, stamp_s, t_ref_s, raw points, deskewed, ring, raw points' ring)
         self._products: dict[int, LidarEpoch] = {}
         self.keep_all = False  # keep every epoch's products (recording), not only the newest
         self.all_products: dict[int, LidarEpoch] = {}
@@ -176,14 +176,16 @@ class LiveLidar(_LidarBase):
             self.poses.append(t_ref, np.eye(4))
         self.frame_index.append(int(ev.index))
         self.frame_stamp_s.append(float(ev.t_s))
-        self._latest = (int(ev.index), float(ev.t_s), t_ref, np.asarray(fr.points, float), deskewed, ring)
+        names = fr.fields.dtype.names or ()
+        raw_ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
+        self._latest = (int(ev.index), float(ev.t_s), t_ref, np.asarray(fr.points, float), deskewed, ring, raw_ring)
 
     def at_epoch(self, t_s: float) -> LidarEpoch | None:
         """Products of the newest registered frame stamped at or before ``t_s`` (None if none
         started within ``max_frame_age_s``)."""
         if self._latest is None:
             return None
-        idx, stamp, t_ref, raw, desk, ring = self._latest
+        idx, stamp, t_ref, raw, desk, ring, raw_ring = self._latest
         if stamp > t_s + STAMP_TOLERANCE_S or t_s - stamp > self.max_frame_age_s:
             return None
         if idx in self._products:
@@ -195,7 +197,7 @@ class LiveLidar(_LidarBase):
             from ..perception.surfaces import SurfaceConfig
 
             seg, surf = self.perception_configs or (SegmentationConfig(), SurfaceConfig())
-            out.walls = detect_walls(raw, seg, surf)
+            out.walls = detect_walls(raw, seg, surf, raw_ring)
         if self.products.scan:
             from ..open3d_loader import open3d
 

@@ -18,6 +18,7 @@ import numpy as np
 from ..citymodel.mesh import Walls
 from .height import HeightSource
 from .nlos import NlosConfig, NlosDecision, decide
+from ..lidar.budget import every_kth_line
 from .segmentation import SegmentationConfig, clean, cluster_points, ground_mask
 from .surfaces import SurfaceConfig, Wall, WallMap, as_walls, transform_walls, walls_in_cluster
 
@@ -34,9 +35,17 @@ class FrameWalls:
     reason: str = ""
 
 
-def detect_walls(points_sensor: np.ndarray, seg: SegmentationConfig, surf: SurfaceConfig) -> FrameWalls:
-    """Building walls in one frame (sensor frame). Never raises on bad data: see ``reason``."""
-    p = clean(points_sensor, seg.max_range_m)
+def detect_walls(points_sensor: np.ndarray, seg: SegmentationConfig, surf: SurfaceConfig,
+                 ring: np.ndarray | None = None) -> FrameWalls:
+    """Building walls in one frame (sensor frame, (n, 3) metres). ``ring``: (n,) the scan line of
+    each point, where known; a sensor with more than ``seg.max_lines`` lines is thinned to every
+    k-th line (``lidar.budget.every_kth_line``). Never raises on bad data: see ``reason``."""
+    pts = np.asarray(points_sensor, float).reshape(-1, 3)
+    if ring is not None and np.shape(ring) == (len(pts),):
+        keep = every_kth_line(ring, seg.max_lines)
+        if keep is not None:
+            pts = pts[keep]
+    p = clean(pts, seg.max_range_m)
     if len(p) < 100:
         return FrameWalls([], len(p), 0, f"frame has {len(p)} valid points (empty or NaN)")
     gmask, plane = ground_mask(p, seg)

@@ -27,6 +27,10 @@ class SegmentationConfig(BaseModel):
     cluster_eps_m: float = 0.9
     cluster_min_points: int = 8
     max_range_m: float = 80.0
+    # a denser sensor's walls are detected on every k-th of its lines, k = floor(lines / max_lines)
+    # (``lidar.budget``): clustering and plane fits cost what the 32-beam sensor the defaults
+    # were chosen on costs. None: every line.
+    max_lines: int | None = 32
 
 
 @dataclass

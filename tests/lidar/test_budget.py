@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from pgnss_graph.datasets.rosbag_source import PointCloudFrame
-from pgnss_graph.lidar.budget import DEFAULT_MAX_POINTS, column_stride, thin_frame, thin_indices
+from pgnss_graph.lidar.budget import (DEFAULT_MAX_POINTS, column_stride, every_kth_line, line_stride, thin_frame,
+                                      thin_indices)
 
 
 def _frame(n_beams: int, n_cols: int, ring_field: bool = True, drop_share: float = 0.0) -> PointCloudFrame:
@@ -78,5 +79,19 @@ def test_the_odometry_sees_the_frame_the_walls_see():
     assert len(once.points) == 342 * 96 > DEFAULT_MAX_POINTS
     live = LiveLidar(np.eye(4))
     live.on_frame(LidarEvent(0.0, fr, 0))
-    _, _, _, raw, deskewed, ring = live._latest
-    assert len(raw) == len(deskewed) == len(ring) == len(once.points)
+    _, _, _, raw, deskewed, ring, raw_ring = live._latest
+    assert len(raw) == len(deskewed) == len(ring) == len(raw_ring) == len(once.points)
+
+
+@pytest.mark.parametrize("lines, cap, k", [(16, 32, 1), (32, 32, 1), (48, 32, 1), (64, 32, 2), (65, 32, 2),
+                                           (100, 32, 3), (128, 32, 4), (128, None, 1), (128, 0, 1)])
+def test_line_stride(lines, cap, k):
+    assert line_stride(lines, cap) == k
+
+
+def test_every_kth_line_keeps_the_lines_numbered_by_multiples_of_k():
+    ring = np.tile(np.arange(128), 7)
+    m = every_kth_line(ring, 32)
+    assert m.sum() == 32 * 7 and set(ring[m].tolist()) == set(range(0, 128, 4))
+    assert every_kth_line(np.repeat(np.arange(32), 5), 32) is None  # within the cap: every line
+    assert every_kth_line(None, 32) is None and every_kth_line(ring, None) is None

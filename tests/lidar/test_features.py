@@ -302,8 +302,8 @@ def test_kitti_scan_lines():
     assert 64 <= r.max() + 1 <= 66
     spread = [np.percentile(el[r == k], 95) - np.percentile(el[r == k], 5) for k in np.unique(r)]
     assert max(spread) < 3.0  # the vertical field is 26.9 deg: merged lines would spread far more
-    feats = extract_features(p)
-    assert (feats.kind == SURFACE).sum() > 300 and np.all(np.isfinite(feature_covariance(feats)))
+    feats = extract_features(p)  # chosen on every second line (FeatureSettings.max_lines): 251 of 478 surfaces
+    assert (feats.kind == SURFACE).sum() > 200 and np.all(np.isfinite(feature_covariance(feats)))
     # road surfaces near the car (the sensor is 1.73 m up): normals near the vertical (the road
     # is not exactly level in the sensor frame; the 9 nearest neighbours gave a 16 deg median)
     su = feats.kind == SURFACE
@@ -379,3 +379,26 @@ def test_the_selection_is_the_line_by_line_one():
             k += 1
         assert k < len(ref), "a chosen point the reference did not choose, or out of order"
         k += 1
+
+
+def test_a_dense_sensor_chooses_features_on_every_second_line():
+    """FeatureSettings.max_lines (32): a 64-line scan's features lie on its even lines only,
+    about half as many as from every line, with normals as exact as before; a 32-line scan's
+    are the same with and without the cap."""
+    scan = cast(corner_scene(), n_rings=64, n_cols=1024)
+    ring_of = {tuple(p): r for p, r in zip(scan.points, scan.ring)}
+    capped = extract_features(scan.points, scan.ring, EDGE_SETTINGS)
+    every = extract_features(scan.points, scan.ring, EDGE_SETTINGS.model_copy(update={"max_lines": None}))
+    rings = np.array([ring_of[tuple(p)] for p in capped.points])
+    assert np.all(rings % 2 == 0) and len(np.unique(rings)) > 20
+    assert np.any(np.array([ring_of[tuple(p)] for p in every.points]) % 2 == 1)
+    assert 0.35 * len(every) < len(capped) < 0.65 * len(every)
+    su = capped.kind == SURFACE
+    planes = corner_scene()
+    normals = np.array([planes[k].normal for k in _plane_of(scan, capped.points[su])])
+    away = _crease_distance(capped.points[su]) > 0.5
+    assert away.mean() > 0.75 and _angle_deg(capped.axis[su][away], normals[away]).max() < 0.1
+    s32 = cast(corner_scene(), n_rings=32, n_cols=1024)
+    a = extract_features(s32.points, s32.ring, EDGE_SETTINGS)
+    b = extract_features(s32.points, s32.ring, EDGE_SETTINGS.model_copy(update={"max_lines": None}))
+    assert np.array_equal(a.points, b.points) and np.array_equal(a.axis, b.axis)

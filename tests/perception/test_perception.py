@@ -61,8 +61,8 @@ def test_corrections_follow_the_mirror_image_geometry():
     assert np.all(np.isinf(dec.extra_var_m2[dec.action == EXCLUDED]))
 
 
-def _scan(world: TriangleMesh, boxes_lo_hi=None):
-    cfg = Lidar(columns=1024)
+def _scan(world: TriangleMesh, boxes_lo_hi=None, n_beams: int | None = None, with_ring: bool = False):
+    cfg = Lidar(columns=1024) if n_beams is None else Lidar(columns=1024, n_beams=n_beams)
     lid = LidarModel(cfg, np.eye(3), np.array([0.0, 0.0, 1.85]))
 
     class Static:
@@ -73,7 +73,8 @@ def _scan(world: TriangleMesh, boxes_lo_hi=None):
                                 np.zeros((t.size, 3)), z, z, z, z, np.zeros((t.size, 3)))
 
     fr = lid.scan(0.0, Static(), RayScene(world), None, np.random.default_rng(0))
-    return np.column_stack([fr.x, fr.y, fr.z]).astype(float)
+    pts = np.column_stack([fr.x, fr.y, fr.z]).astype(float)
+    return (pts, np.asarray(fr.ring)) if with_ring else pts
 
 
 def test_walls_are_detected_and_a_bus_is_not():
@@ -90,6 +91,26 @@ def test_walls_are_detected_and_a_bus_is_not():
     for w in fw.walls:
         if abs(0.5 * (w.p0[1] + w.p1[1]) - 10.0) < 0.3:
             assert w.normal[1] < -0.99 and w.length_m > 20.0  # faces the sensor
+
+
+def test_a_dense_sensor_finds_the_same_walls_on_every_second_line():
+    """A 64-beam frame's walls are detected on its even lines (SegmentationConfig.max_lines 32):
+    half the points, the same street walls as from every line."""
+    bmesh, _ = extrude([NORTH, SOUTH])
+    pts, ring = _scan(TriangleMesh.merge([ground_plane(-300, 300, -300, 300), bmesh]), n_beams=64, with_ring=True)
+    full = detect_walls(pts, SegmentationConfig(max_lines=None), SurfaceConfig(), ring)
+    thin = detect_walls(pts, SegmentationConfig(), SurfaceConfig(), ring)
+    assert detect_walls(pts, SegmentationConfig(), SurfaceConfig()).n_points == full.n_points  # no ring: all
+    assert 0.4 * full.n_points < thin.n_points < 0.6 * full.n_points
+
+    def street(fw):
+        return sorted((0.5 * (w.p0[1] + w.p1[1]), w.length_m, w.normal[1]) for w in fw.walls
+                      if abs(w.normal[1]) > 0.99 and w.length_m > 20.0)
+
+    a, b = street(full), street(thin)
+    assert [round(y) for y, _, _ in a] == [-12, 10] and len(b) == len(a)
+    for (ya, la, na), (yb, lb, nb) in zip(a, b):
+        assert abs(ya - yb) < 0.1 and abs(la - lb) < 0.1 * la and np.sign(na) == np.sign(nb)
 
 
 @pytest.mark.parametrize("points, reason", [
