@@ -71,6 +71,11 @@ class OdometrySettings(BaseModel):
         DEFAULT_MAX_POINTS, ge=1000, description="per-frame budget (lidar/budget.py): a denser frame keeps "
         "every k-th column, every beam; the default is a 32-beam 1024-column frame; null: every point")
     deskew: bool = True
+    # KISS-ICP sums its normal equations in TBB reductions whose order follows the threads'
+    # scheduling: the same frames gave poses 1e-13 apart in two processes, and that noise grew
+    # into 0.01-0.02 m between two runs of a member's fusion. One thread makes a run repeatable
+    # bit for bit (the benchmarks measure one core anyway). 0: all cores.
+    max_threads: int = Field(1, ge=0, description="KISS-ICP's threads (1: runs repeat bit for bit; 0: all cores)")
     min_points: int = 500
     max_gap_s: float = 0.5
     trans_floor_m: float = 0.02
@@ -320,6 +325,7 @@ class KissIcpOdometry:
             cfg.mapping.voxel_size = s.max_range_m / 100.0
         cfg.mapping.max_points_per_voxel = s.max_points_per_voxel
         cfg.registration.convergence_criterion = s.convergence_criterion
+        cfg.registration.max_num_threads = s.max_threads
         self._icp = KissICP(cfg)
         self.poses = FramePoses()
         self._seconds: list[float] = []

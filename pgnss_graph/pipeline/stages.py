@@ -413,12 +413,12 @@ class Stages:
 def _source_digest() -> str:
     """Digest of the code whose output the LiDAR cache holds (a changed feature extractor must
     not reuse features computed by the old one)."""
-    from ..lidar import features
+    from ..lidar import budget, degeneracy, features, odometry
     from ..navigation import lidar
-    from ..perception import segmentation, surfaces
+    from ..perception import frontend, segmentation, surfaces
 
     h = hashlib.sha256()
-    for mod in (features, lidar, segmentation, surfaces):
+    for mod in (budget, degeneracy, features, odometry, lidar, frontend, segmentation, surfaces):
         h.update(Path(mod.__file__).read_bytes())
     return h.hexdigest()[:16]
 

@@ -189,3 +189,27 @@ def test_kiss_icp_agrees_with_point_to_plane_icp_frame_by_frame(kitti6):
         E = np.linalg.inv(P) @ T
         assert np.linalg.norm(E[:3, 3]) < 0.05
         assert np.degrees(np.linalg.norm(Rotation.from_matrix(E[:3, :3]).as_rotvec())) < 0.1
+
+
+_POSES_SCRIPT = """
+import sys, numpy as np
+from pgnss_graph.datasets.lidar_files import iter_kitti_bins
+from pgnss_graph.lidar.odometry import OdometrySettings, run_kiss_icp
+fp = run_kiss_icp(list(iter_kitti_bins(sys.argv[1])), OdometrySettings(deskew=False, max_points_per_frame=None))
+np.save(sys.argv[2], np.asarray(fp.T_odom_lidar))
+"""
+
+
+@pytest.mark.realdata
+def test_kiss_icp_repeats_bit_for_bit_in_two_processes(tmp_path):
+    """KISS-ICP's TBB reductions sum in the threads' order; with several threads two processes
+    running at once gave poses 1e-13 apart. OdometrySettings.max_threads (1) makes them equal."""
+    import subprocess
+    import sys
+
+    folder = data_path("kitti-6-frames")
+    outs = [tmp_path / f"poses{i}.npy" for i in range(2)]
+    procs = [subprocess.Popen([sys.executable, "-c", _POSES_SCRIPT, str(folder), str(o)]) for o in outs]
+    assert [p.wait(timeout=300) for p in procs] == [0, 0]
+    a, b = (np.load(o) for o in outs)
+    assert a.shape == (6, 4, 4) and np.array_equal(a, b)
