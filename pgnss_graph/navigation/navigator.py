@@ -32,6 +32,7 @@ from ..factors import keys as K
 from ..factors.lidar_odometry import lidar_odometry_factor
 from ..factors.pose_prior import position_prior_factor
 from ..factors.robust import robustify
+from ..gnss.consistency import snapshot_consistency
 from ..gnss.constants import C_M_S
 from ..gnss.epochs import GnssEpoch
 from ..lidar.odometry import RelativePose
@@ -275,6 +276,9 @@ class Navigator:
                 lost = k - self._last_prior > self.s.lost_after and k - self._last_search > self.s.lost_after
                 sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
                 search = search_radius_m(lost, sigma_h, sig, self.s.search_m, self.s.max_search_m)
+                if search and self.s.search_consistency_probability is not None and not snapshot_consistency(
+                        used, self.s.search_consistency_probability, self.s.search_min_redundancy)[0]:
+                    search = None  # the prediction's sigma is unchecked here (NavigatorOptions)
                 if search is not None:
                     pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, guess, self.platform.T_body_lidar,
                                      self.s.fusion.odometry, search)

@@ -10,7 +10,7 @@ cloned pose composed with the interval) and the IMU / motion-model prediction; a
 interval is undone and the epoch runs from the prediction; so is one the filter's own prediction
 (IMU attitude, motion model) contradicts. Nothing looks ahead: the paper's static initialisation
 averages ``static_init_s`` of GNSS fixes, each consistent with its own pseudoranges
-(``filter.snapshot_consistency``: a deep canyon's first fixes can be hundreds of metres off), and
+(``gnss.consistency.snapshot_consistency``: a deep canyon's first fixes can be hundreds of metres off), and
 those epochs are reported unavailable; a start while driving takes the first consistent fix and
 the Doppler's velocity.
 """
@@ -24,10 +24,10 @@ import numpy as np
 
 from ..errors import PgnssError
 from ..estimators.ukf import Ukf, UkfSettings, earth_rate_enu
-from ..estimators.ukf.filter import (UpdateInfo, antenna_of, chunks, initial_filter, pose_of, receiver_clocks,
-                                     snapshot_consistency)
+from ..estimators.ukf.filter import UpdateInfo, antenna_of, chunks, initial_filter, pose_of, receiver_clocks
 from ..estimators.ukf.smoother import SmootherStep, rts_smooth
 from ..factors.geometry import ecef_T_enu
+from ..gnss.consistency import snapshot_consistency
 from ..gnss.epochs import GnssEpoch
 from ..platform import Platform
 from ..sensors.imu import ImuStream

@@ -603,7 +603,7 @@ def _with_doppler(run: _Run) -> _Run:
 
 
 def test_snapshot_consistency_flags_an_nlos_fix_and_needs_redundancy():
-    from pgnss_graph.estimators.ukf.filter import snapshot_consistency
+    from pgnss_graph.gnss.consistency import snapshot_consistency
 
     rng = np.random.default_rng(11)
     ep = _epoch(np.array([3.0, 4.0, 1.0]), 0, rng)

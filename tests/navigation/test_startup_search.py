@@ -6,7 +6,10 @@ match found inside the radius is as likely the next block's canyon as the right 
 (``family_supertall``: the first search started from a shadow fix 76 m off that stated 6 m and
 locked one block over; every later match followed it, 78 m off for the whole drive). So no match
 is tried while lost and 2.5 sigma > ``max_search_m``; the shadow fix's spread does not count,
-being the spread within its own candidates' disk.
+being the spread within its own candidates' disk. Nor is one tried at an epoch whose signals,
+after the NLOS decisions, fail the chi-square test against their own snapshot fix (or have no
+redundancy to test): there the prediction's sigma is unchecked (seed 25 of the seed sweep
+searched 23 m off stating 8.8 m from three satellites and locked 17 m off for the whole drive).
 """
 
 from __future__ import annotations
@@ -16,10 +19,10 @@ import pytest
 import pgnss_graph as pg
 
 
-def _run(init_sigma_h_m: float):
+def _run(init_sigma_h_m: float, **options):
     ds = pg.load_dataset(pg.config_path("run_short_test.yaml"))
     s = pg.navigator_settings(ds, "fusion")
-    s = s.model_copy(update={"init_sigma_h_m": init_sigma_h_m})
+    s = s.model_copy(update={"init_sigma_h_m": init_sigma_h_m, **options})
     lid = ds.recorded_lidar()
     nav = pg.navigator(ds, "fusion", settings=s, lidar=lid)
     nav.run(ds.recorded_events(lid))
@@ -31,16 +34,33 @@ def wide():
     return _run(20.0)
 
 
+def _consistent(nav, r) -> bool:
+    from pgnss_graph.gnss.consistency import snapshot_consistency
+
+    return snapshot_consistency(r.used, nav.s.search_consistency_probability, nav.s.search_min_redundancy)[0]
+
+
 def test_no_match_while_the_search_cannot_reach(wide):
     reach = wide.s.max_search_m / 2.5
     attempted = [r for r in wide.records if r.prior is not None]
     assert attempted, "the drive has matches"
-    first = attempted[0].k
+    first = attempted[0]
     pred = {e.k: e.sigma_h_pred_m for e in wide.history if not e.smoothed}
-    # before the first match the prediction was too wide to search, though a scan was there
-    waited = [r for r in wide.records if r.k < first and r.lidar is not None]
-    assert waited and all(pred[r.k] > reach for r in waited)
-    assert pred[first] <= reach + 1e-9
+    # before the first match the prediction was too wide to search, or the epoch's signals could
+    # not vouch for it, though a scan was there
+    waited = [r for r in wide.records if r.k < first.k and r.lidar is not None]
+    assert waited and all(pred[r.k] > reach or not _consistent(wide, r) for r in waited)
+    assert any(pred[r.k] > reach for r in waited)
+    assert pred[first.k] <= reach + 1e-9 and _consistent(wide, first)
+
+
+def test_no_search_from_an_epoch_its_signals_do_not_vouch_for(wide):
+    """The rule is what held the search back: without it the first match comes earlier, at an
+    epoch whose signals fail the test."""
+    free = _run(20.0, search_consistency_probability=None)
+    first_free = next(r for r in free.records if r.prior is not None)
+    first = next(r for r in wide.records if r.prior is not None)
+    assert first_free.k < first.k and not _consistent(free, first_free)
 
 
 def test_a_narrow_start_searches_at_once(wide):
@@ -59,3 +79,34 @@ def test_search_radius_rule():
     assert search_radius_m(True, 9.7, 2.0, 12.0, 24.0) is None   # 24.25 m > 24 m: waits
     # a confident shadow fix does not stand in for a wide prediction
     assert search_radius_m(True, 20.0, 1.0, 12.0, 24.0) is None
+
+
+@pytest.mark.slow
+def test_seed_25_locks_on_the_right_street(tmp_path):
+    """Seed 25 of the seed sweep's short drive: a search at an epoch of three satellites, 23 m off
+    and stating 8.8 m, locked 17 m off for the whole drive (fusion_batch 16.2 m). Waiting for an
+    epoch whose signals pass their own test, the first match lands within 2 m and the navigator
+    stays there."""
+    import numpy as np
+
+    from pgnss_graph.sweep.spec import SweepSpec, expand_cells
+
+    spec = SweepSpec.model_validate({"name": "seed25", "scenarios": [str(pg.config_path("run_short_test.yaml"))],
+                                     "seeds": [25], "methods": ["fusion_batch"]})
+    cell = expand_cells(spec, tmp_path)[0]
+    cell.scenario_file.parent.mkdir(parents=True, exist_ok=True)
+    cell.scenario_file.write_text(cell.scenario_yaml)
+    ds = pg.load_dataset(cell.config)
+    lid = ds.recorded_lidar()
+    nav = pg.navigator(ds, "fusion", lidar=lid)
+    nav.run(ds.recorded_events(lid))
+    first = next(r.k for r in nav.records if r.prior is not None and r.prior.ok)
+    T, fr = ds.truth, ds.frame
+    err = []
+    for e in nav.history:
+        i = int(np.argmin(np.abs(T.t_gps_s - e.t_s)))
+        d = fr.R_enu_ecef @ (e.antenna_ecef_m - T.pos_ecef_m[i])
+        err.append(float(np.hypot(d[0], d[1])))
+    err = np.array(err)
+    assert err[first] < 2.0
+    assert np.median(err[first:]) < 1.5 and np.percentile(err[first:], 95) < 3.0

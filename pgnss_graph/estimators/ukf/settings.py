@@ -65,8 +65,8 @@ class UkfSettings(BaseModel):
     init_imu_offset_yaw_sigma_rad: float = Field(0.1, gt=0)
     # initialisation (S VI-C: static start, averaged GNSS and IMU)
     static_init_s: float = Field(2.0, ge=0, description="averaging window at the start")
-    # the fixes averaged must each be consistent with their own pseudoranges (filter.snapshot_
-    # consistency): a filter started 340 m off with 20 m (the 16-beam canyon's first fixes, each
+    # the fixes averaged must each be consistent with their own pseudoranges (gnss.consistency):
+    # a filter started 340 m off with 20 m (the 16-beam canyon's first fixes, each
     # an NLOS-laden fix with 3-8 redundant measurements) took 40 s to converge, its GNSS
     # updates seeing the height through differences of high satellites only
     init_consistency_probability: Optional[float] = Field(0.99, gt=0, lt=1, description="chi-square "
