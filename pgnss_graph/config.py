@@ -263,22 +263,24 @@ class NavigatorOptions(_Model):
     orientation as the attitude walls are placed with; ``covariance``: the zero-delay output
     carries the antenna covariance (an iSAM2 marginal, about 1 ms); ``bridge_gaps``: through a
     GNSS outage, a predicted state every GNSS interval (status ``predicted``);
-    ``search_consistency_probability``: the graph navigator searches only at an epoch whose
-    signals, after the NLOS decisions, are consistent with their own snapshot fix (the chi-square
-    test of ``gnss.consistency`` at this probability, with ``search_min_redundancy``
-    measurements beyond the unknowns; None: any epoch). Its prediction's sigma is the graph's
-    marginal, and from epochs of three or four signals nothing checks it: seed 25 of the seed
-    sweep's short drive searched at 23 m off, stating 8.8 m from three satellites, and locked
-    on a wrong alignment 17 m off for the whole drive (the UKF, starting from consistent fixes
-    only, locked right).
+    ``search_min_redundancy``: the graph navigator searches the city model only at an epoch whose
+    signals, after the NLOS decisions, have at least this many measurements beyond the unknowns
+    (3 + one clock per constellation). Its prediction's sigma is the graph's marginal, scaled by
+    the epoch's residuals (``Navigator._effective_sigma``); without a redundant measurement there
+    are no residuals and nothing checks it: seed 25 of the seed sweep's short drive searched from
+    four satellites 23 m off, stating 8.8 m, and locked on an alignment 17.6 m off for the whole
+    drive. 2 was tried and refused the searches the deep canyons need (``family_supertall``'s
+    epochs have one redundant signal: its lock came 20 s later, ``fusion_batch`` 0.77 -> 1.51 m).
+    ``search_consistency_probability``: also the chi-square test of that epoch's signals at their
+    own fix (``gnss.consistency``, as the UKF's start; None: not tested; 0.99 did as 2 did).
     """
 
     init_sigma_h_m: float = Field(20.0, gt=0)
     search_m: float = Field(12.0, ge=0)
     max_search_m: float = Field(24.0, ge=0)
     lost_after: int = Field(5, ge=1)
-    search_consistency_probability: Optional[float] = Field(0.99, gt=0, lt=1)
-    search_min_redundancy: int = Field(2, ge=1)
+    search_min_redundancy: int = Field(1, ge=0)
+    search_consistency_probability: Optional[float] = Field(None, gt=0, lt=1)
     ahrs_attitude: bool = True
     covariance: bool = True
     bridge_gaps: bool = True

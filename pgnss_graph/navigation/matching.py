@@ -36,6 +36,8 @@ import numpy as np
 from ..citymodel.calibration import MatchCovarianceModel
 from ..citymodel.footprints import Footprint
 from ..citymodel.scan_matching import MatchSettings, ModelCloud, match_scan
+from ..gnss.consistency import snapshot_consistency
+from ..gnss.epochs import GnssEpoch
 from ..lidar.features import FeatureSettings
 from .lidar import LidarEpoch
 
@@ -273,6 +275,20 @@ def search_radius_m(lost: bool, sigma_h_m: float, search_sigma_m: float, min_sea
     return float(np.clip(2.5 * search_sigma_m, min_search_m, max_search_m))
 
 
+def search_vouched(used: GnssEpoch, min_redundancy: int = 1, probability: float | None = None) -> bool:
+    """May a city-model search start from this epoch (``NavigatorOptions.search_min_redundancy``)?
+
+    ``used``: the epoch's signals after the NLOS decisions. They must have ``min_redundancy``
+    measurements beyond the unknowns (3 + one clock per constellation) and, with ``probability``,
+    pass the chi-square test at their own fix (``gnss.consistency``). Without a redundant signal
+    there are no residuals, so nothing has checked the sigma the search's reach is judged by.
+    """
+    if min_redundancy <= 0 and probability is None:
+        return True
+    ok, _, dof = snapshot_consistency(used, 0.5 if probability is None else probability, max(min_redundancy, 1))
+    return dof >= min_redundancy and (probability is None or ok)
+
+
 def scan_free_directions(constraint, R_enu_lidar: np.ndarray, degenerate_below: float,
                          min_support: float = 0.0) -> np.ndarray | None:
     """(3, f) ENU directions a scan does not constrain (``lidar.degeneracy``), or None.
@@ -337,4 +353,5 @@ def freed_match(matcher: CityModelMatcher, k: int, lidar, le: LidarEpoch, d_ep_f
 
 
 __all__ = ["scan_free_directions", "free_degenerate_directions", "match_free_directions", "freed_match",
-           "FootprintOrientation", "polygon_centroid", "PriorMatch", "CityModelMatcher"]
+           "FootprintOrientation", "polygon_centroid", "PriorMatch", "CityModelMatcher", "search_radius_m",
+           "search_vouched"]

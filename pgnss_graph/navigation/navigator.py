@@ -32,7 +32,6 @@ from ..factors import keys as K
 from ..factors.lidar_odometry import lidar_odometry_factor
 from ..factors.pose_prior import position_prior_factor
 from ..factors.robust import robustify
-from ..gnss.consistency import snapshot_consistency
 from ..gnss.constants import C_M_S
 from ..gnss.epochs import GnssEpoch
 from ..lidar.odometry import RelativePose
@@ -40,7 +39,7 @@ from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
 from .lidar import LidarEpoch
-from .matching import CityModelMatcher, PriorMatch, freed_match, search_radius_m
+from .matching import CityModelMatcher, PriorMatch, freed_match, search_radius_m, search_vouched
 from .nlos import EpochDecisions, NlosDecider
 from .odometry_gate import OdometryGate, OdometryVerdict, gnss_fix
 from .outages import OutageBridge
@@ -276,8 +275,8 @@ class Navigator:
                 lost = k - self._last_prior > self.s.lost_after and k - self._last_search > self.s.lost_after
                 sig = dec.shadow.sigma_h_m if dec.shadow is not None else sigma_h
                 search = search_radius_m(lost, sigma_h, sig, self.s.search_m, self.s.max_search_m)
-                if search and self.s.search_consistency_probability is not None and not snapshot_consistency(
-                        used, self.s.search_consistency_probability, self.s.search_min_redundancy)[0]:
+                if search and not search_vouched(used, self.s.search_min_redundancy,
+                                                 self.s.search_consistency_probability):
                     search = None  # the prediction's sigma is unchecked here (NavigatorOptions)
                 if search is not None:
                     pm = freed_match(self.matcher, k, self.lidar, le, d_ep_fr, guess, self.platform.T_body_lidar,

@@ -7,9 +7,9 @@ match found inside the radius is as likely the next block's canyon as the right 
 locked one block over; every later match followed it, 78 m off for the whole drive). So no match
 is tried while lost and 2.5 sigma > ``max_search_m``; the shadow fix's spread does not count,
 being the spread within its own candidates' disk. Nor is one tried at an epoch whose signals,
-after the NLOS decisions, fail the chi-square test against their own snapshot fix (or have no
-redundancy to test): there the prediction's sigma is unchecked (seed 25 of the seed sweep
-searched 23 m off stating 8.8 m from three satellites and locked 17 m off for the whole drive).
+after the NLOS decisions, have no measurement beyond the unknowns: there no residual checks the
+prediction's sigma (seed 25 of the seed sweep searched 23 m off stating 8.8 m from four
+satellites and locked 17 m off for the whole drive).
 """
 
 from __future__ import annotations
@@ -35,9 +35,10 @@ def wide():
 
 
 def _consistent(nav, r) -> bool:
+    """The epoch's signals have the redundancy a search needs (navigator.search_min_redundancy)."""
     from pgnss_graph.gnss.consistency import snapshot_consistency
 
-    return snapshot_consistency(r.used, nav.s.search_consistency_probability, nav.s.search_min_redundancy)[0]
+    return snapshot_consistency(r.used, 0.5, 1)[2] >= nav.s.search_min_redundancy
 
 
 def test_no_match_while_the_search_cannot_reach(wide):
@@ -54,17 +55,34 @@ def test_no_match_while_the_search_cannot_reach(wide):
     assert pred[first.k] <= reach + 1e-9 and _consistent(wide, first)
 
 
-def test_no_search_from_an_epoch_its_signals_do_not_vouch_for(wide):
-    """The rule is what held the search back: without it the first match comes earlier, at an
-    epoch whose signals fail the test."""
-    free = _run(20.0, search_consistency_probability=None)
-    first_free = next(r for r in free.records if r.prior is not None)
-    first = next(r for r in wide.records if r.prior is not None)
-    assert first_free.k < first.k and not _consistent(free, first_free)
+def test_search_needs_a_redundant_signal():
+    """search_vouched on constructed epochs: nine satellites of two constellations (four
+    redundant), then cut to five (G 3, C 2: none redundant) and six (one)."""
+    import dataclasses
+
+    import numpy as np
+
+    from pgnss_graph.navigation.matching import search_vouched
+    from tests.estimators.test_ukf import _epoch
+
+    ep = _epoch(np.array([3.0, 4.0, 1.0]), 0, np.random.default_rng(11))
+    assert search_vouched(ep) and search_vouched(ep, 4) and not search_vouched(ep, 5)
+    keep = np.zeros(ep.n, bool)
+    keep[[0, 1, 2, 5, 6]] = True
+    five = dataclasses.replace(ep, pr_m=np.where(keep, ep.pr_m, np.nan))
+    assert sorted(set(ep.system[keep])) == ["C", "G"]
+    assert not search_vouched(five) and search_vouched(five, 0)
+    keep[3] = True
+    assert search_vouched(dataclasses.replace(ep, pr_m=np.where(keep, ep.pr_m, np.nan)))
+    # with the chi-square test, one reflected signal among the nine refuses the search
+    bad = dataclasses.replace(ep, pr_m=ep.pr_m.copy())
+    bad.pr_m[4] += 60.0
+    assert search_vouched(bad) and not search_vouched(bad, 1, 0.99)
 
 
-def test_a_narrow_start_searches_at_once(wide):
-    narrow = _run(5.0)
+def test_a_narrow_start_searches_at_once():
+    # the reach rule alone (search_min_redundancy 0: every epoch may vouch)
+    narrow, wide = _run(5.0, search_min_redundancy=0), _run(20.0, search_min_redundancy=0)
     first_narrow = next(r.k for r in narrow.records if r.prior is not None)
     first_wide = next(r.k for r in wide.records if r.prior is not None)
     assert first_narrow < first_wide
@@ -83,10 +101,10 @@ def test_search_radius_rule():
 
 @pytest.mark.slow
 def test_seed_25_locks_on_the_right_street(tmp_path):
-    """Seed 25 of the seed sweep's short drive: a search at an epoch of three satellites, 23 m off
+    """Seed 25 of the seed sweep's short drive: a search at an epoch of four satellites, 23 m off
     and stating 8.8 m, locked 17 m off for the whole drive (fusion_batch 16.2 m). Waiting for an
-    epoch whose signals pass their own test, the first match lands within 2 m and the navigator
-    stays there."""
+    epoch with a redundant signal, the first match lands within 2 m and the navigator stays
+    there."""
     import numpy as np
 
     from pgnss_graph.sweep.spec import SweepSpec, expand_cells
