@@ -1,8 +1,10 @@
-"""Is a snapshot fix consistent with its own pseudoranges? The chi-square test both navigators
-use at start-up: the UKF averages only consistent fixes into its first state, and the graph
-searches the city model only from an epoch whose signals, after the NLOS decisions, pass it.
-A deep canyon's first fixes can be hundreds of metres off with every signal used; without
-redundancy nothing can be tested, so such an epoch never passes."""
+"""Is a snapshot fix consistent with its own pseudoranges? The redundancy of an epoch and the
+chi-square test the navigators use at start-up: the UKF averages only consistent fixes into its
+first state; the graph searches the city model only from an epoch with a redundant signal
+(``navigator.search_min_redundancy``) and, where configured, one that passes the test
+(``navigator.search_consistency_probability``). A deep canyon's first fixes can be hundreds of
+metres off with every signal used; without redundancy nothing can be tested, so such an epoch
+never passes."""
 
 from __future__ import annotations
 
@@ -11,6 +13,15 @@ import numpy as np
 from .constants import C_M_S
 from .epochs import GnssEpoch
 from .geometry import geometric_range_m
+
+
+def redundancy(ep: GnssEpoch) -> int:
+    """Measurements of the epoch beyond the unknowns of its fix (3 + one clock per constellation;
+    negative when there are too few); 0 without a snapshot fix."""
+    if not np.isfinite(ep.spp_ecef_m).all() or ep.n == 0:
+        return 0
+    ok = np.isfinite(ep.pr_m) & np.isfinite(ep.pr_sigma_m) & (ep.pr_sigma_m > 0)
+    return int(ok.sum()) - 3 - len({str(x) for x in ep.system[ok]})
 
 
 def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int = 2,
@@ -25,13 +36,11 @@ def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int 
     first twelve fixes (140-350 m off) gave q = 56-218 on 3-8 dof, the first that passed was 4 m
     off.
     """
-    if not np.isfinite(ep.spp_ecef_m).all() or ep.n == 0:
-        return False, float("nan"), 0
-    ok = np.isfinite(ep.pr_m) & np.isfinite(ep.pr_sigma_m) & (ep.pr_sigma_m > 0)
-    systems = sorted({str(x) for x in ep.system[ok]})
-    dof = int(ok.sum()) - 3 - len(systems)
+    dof = redundancy(ep)
     if dof < max(min_redundancy, 1):
         return False, float("nan"), dof
+    ok = np.isfinite(ep.pr_m) & np.isfinite(ep.pr_sigma_m) & (ep.pr_sigma_m > 0)
+    systems = sorted({str(x) for x in ep.system[ok]})
     from scipy.stats import chi2
 
     from .geometry import range_gradient
@@ -56,4 +65,4 @@ def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int 
     return bool(q <= chi2.ppf(probability, dof)), q, dof
 
 
-__all__ = ["snapshot_consistency"]
+__all__ = ["redundancy", "snapshot_consistency"]

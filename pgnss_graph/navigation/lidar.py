@@ -162,6 +162,8 @@ class LiveLidar(_LidarBase):
     def on_frame(self, ev: LidarEvent) -> None:
         # the budget before anything: odometry, walls and the match's scan see the same points
         fr = thin_frame(ev.frame, self.s.max_points_per_frame)
+        names = fr.fields.dtype.names or ()
+        raw_ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
         if self._odo is not None:
             got = self._odo.register(fr, ev.index)
             if got is None:
@@ -169,15 +171,11 @@ class LiveLidar(_LidarBase):
             deskewed, ring = got
             t_ref = float(self.poses.t_s[-1])
         else:  # no odometry: the raw frame, at its stamp
-            deskewed = np.asarray(fr.points, np.float32)
-            names = fr.fields.dtype.names or ()
-            ring = np.asarray(fr.fields["ring"]) if "ring" in names else None
+            deskewed, ring = np.asarray(fr.points, np.float32), raw_ring
             t_ref = float(ev.t_s)
             self.poses.append(t_ref, np.eye(4))
         self.frame_index.append(int(ev.index))
         self.frame_stamp_s.append(float(ev.t_s))
-        names = fr.fields.dtype.names or ()
-        raw_ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
         self._latest = (int(ev.index), float(ev.t_s), t_ref, np.asarray(fr.points, float), deskewed, ring, raw_ring)
 
     def at_epoch(self, t_s: float) -> LidarEpoch | None:

@@ -36,7 +36,7 @@ import numpy as np
 from ..citymodel.calibration import MatchCovarianceModel
 from ..citymodel.footprints import Footprint
 from ..citymodel.scan_matching import MatchSettings, ModelCloud, match_scan
-from ..gnss.consistency import snapshot_consistency
+from ..gnss.consistency import redundancy, snapshot_consistency
 from ..gnss.epochs import GnssEpoch
 from ..lidar.features import FeatureSettings
 from .lidar import LidarEpoch
@@ -283,10 +283,9 @@ def search_vouched(used: GnssEpoch, min_redundancy: int = 1, probability: float 
     pass the chi-square test at their own fix (``gnss.consistency``). Without a redundant signal
     there are no residuals, so nothing has checked the sigma the search's reach is judged by.
     """
-    if min_redundancy <= 0 and probability is None:
-        return True
-    ok, _, dof = snapshot_consistency(used, 0.5 if probability is None else probability, max(min_redundancy, 1))
-    return dof >= min_redundancy and (probability is None or ok)
+    if min_redundancy > 0 and redundancy(used) < min_redundancy:
+        return False
+    return probability is None or snapshot_consistency(used, probability, max(min_redundancy, 1))[0]
 
 
 def scan_free_directions(constraint, R_enu_lidar: np.ndarray, degenerate_below: float,
