@@ -12,6 +12,8 @@ uses at most ``max_score_points`` evenly strided points so a 20k-point ground fi
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ..linalg import cross_rows
@@ -40,8 +42,7 @@ def ransac_plane(points_m: np.ndarray, distance_m: float, iterations: int = 150,
     n = len(p)
     if n < 3:
         raise ValueError(f"a plane needs at least 3 points, got {n}")
-    rng = np.random.default_rng(seed)
-    tri = p[rng.integers(0, n, size=(iterations, 3))]
+    tri = p[_draws(n, iterations, seed)]
     normal = cross_rows(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(normal, axis=1)
     ok = norm > 1e-9
@@ -64,6 +65,17 @@ def ransac_plane(points_m: np.ndarray, distance_m: float, iterations: int = 150,
         plane = np.append(nrm, -nrm @ c)
         inl = np.nonzero(np.abs(p @ plane[:3] + plane[3]) < distance_m)[0]
     return plane, inl
+
+
+@lru_cache(maxsize=1024)
+def _draws(n: int, iterations: int, seed: int) -> np.ndarray:
+    """The seeded generator's (iterations, 3) point indices for n points (read-only). Cached:
+    they depend on (n, iterations, seed) alone, and making the generator cost a tenth of a small
+    cluster's fit (measured on 974 fits of a 64-beam drive: 0.23-0.28 -> 0.21 ms a fit, the
+    planes bit for bit the same); 1024 sizes hold the clusters of a street (median 152 points)."""
+    out = np.random.default_rng(seed).integers(0, n, size=(iterations, 3))
+    out.flags.writeable = False
+    return out
 
 
 __all__ = ["ransac_plane"]
