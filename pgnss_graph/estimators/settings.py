@@ -8,6 +8,7 @@ from typing import Optional
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..factors.robust import Kernel
+from ..gnss.noise_scale import NoiseScaleSettings
 
 
 class PseudorangeMode(str, Enum):
@@ -53,7 +54,9 @@ class RobustSettings(BaseModel):
 class GraphSettings(BaseModel):
     """Noise models, robust kernels and solver options of the navigation graph.
 
-    Units are in the names. PSDs: ``accel_psd_m2_s3`` white-noise acceleration (``outage_accel_psd_m2_s3``
+    ``noise_scale``: the pseudorange sigmas (``pseudorange_sigma0_m`` and the variance model)
+    scaled online by the residuals at the navigators' predictions (``gnss.noise_scale``; the
+    UKF navigator takes the same). Units are in the names. PSDs: ``accel_psd_m2_s3`` white-noise acceleration (``outage_accel_psd_m2_s3``
     into a state without GNSS measurements); ``rot_psd_rad2_s``
     attitude random walk; ``clock_bias_psd_s2_s`` / ``clock_drift_psd_s2_s3`` receiver clock bias
     and drift random walks.
@@ -67,6 +70,7 @@ class GraphSettings(BaseModel):
                                         "snr: at 45 dB-Hz")
     pseudorange_variance: PseudorangeVariance = PseudorangeVariance.HERRERA
     snr_floor_m: float = Field(0.5, ge=0, description="snr: the sigma that no signal power removes")
+    noise_scale: NoiseScaleSettings = NoiseScaleSettings()
     pseudorange_robust: RobustSettings = RobustSettings(kernel=Kernel.CAUCHY, k=2.0)
     pseudorange_mode: PseudorangeMode = PseudorangeMode.UNDIFFERENCED
     use_doppler: bool = True

@@ -24,28 +24,29 @@ def redundancy(ep: GnssEpoch) -> int:
     return int(ok.sum()) - 3 - len({str(x) for x in ep.system[ok]})
 
 
-def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int = 2,
-                         iterations: int = 5) -> tuple[bool, float, int]:
-    """Is the epoch's snapshot fix consistent with its own pseudoranges? (ok, q, dof).
+def snapshot_residuals(ep: GnssEpoch, single_differences: bool = False,
+                       iterations: int = 5) -> tuple[np.ndarray, int]:
+    """Normalised post-fit residuals of the epoch's least-squares fix: ((m,), dof).
 
-    The least-squares fix of the epoch's pseudoranges (position and one clock per
-    constellation, from ``spp_ecef_m``, weights ``1 / pr_sigma_m^2``) and the chi-square test of
-    its weighted residual sum q against ``probability`` with dof = measurements - 3 - clocks;
-    not consistent with fewer than ``min_redundancy`` degrees of freedom (nothing to test) or
-    without a fix. A fix in a deep canyon with an NLOS signal in it fails: the 16-beam canyon's
-    first twelve fixes (140-350 m off) gave q = 56-218 on 3-8 dof, the first that passed was 4 m
-    off.
+    The fix solves position and one clock per constellation from ``spp_ecef_m`` with weights
+    ``1 / sigma^2``, on the pseudoranges (``pr_m`` / ``pr_sigma_m``) or, with
+    ``single_differences`` and a base, the single differences (``sd_m`` / ``sd_sigma_m``: the
+    double differences' information). The residuals are (measured - fitted) / sigma of the
+    measurements used; their sum of squares is chi-square with dof = m - 3 - clocks when the
+    sigmas are right. Empty with dof <= 0 or without a fix.
     """
-    dof = redundancy(ep)
-    if dof < max(min_redundancy, 1):
-        return False, float("nan"), dof
-    ok = np.isfinite(ep.pr_m) & np.isfinite(ep.pr_sigma_m) & (ep.pr_sigma_m > 0)
+    sd = single_differences and ep.sd_m is not None and ep.sd_sigma_m is not None
+    y, sig = (ep.sd_m, ep.sd_sigma_m) if sd else (ep.pr_m, ep.pr_sigma_m)
+    ok = np.isfinite(y) & np.isfinite(sig) & (sig > 0)
+    if not np.isfinite(ep.spp_ecef_m).all() or ok.sum() == 0:
+        return np.zeros(0), 0
     systems = sorted({str(x) for x in ep.system[ok]})
-    from scipy.stats import chi2
-
+    dof = int(ok.sum()) - 3 - len(systems)
+    if dof <= 0:
+        return np.zeros(0), dof
     from .geometry import range_gradient
 
-    sats, pr, w = ep.sat_pos_ecef_m[ok], ep.pr_m[ok] + C_M_S * ep.sat_clk_s[ok], 1.0 / ep.pr_sigma_m[ok]
+    sats, pr, w = ep.sat_pos_ecef_m[ok], y[ok] + C_M_S * ep.sat_clk_s[ok], 1.0 / sig[ok]
     col = np.array([systems.index(str(x)) for x in ep.system[ok]])
     x = np.asarray(ep.spp_ecef_m, float).copy()
     rng, _ = geometric_range_m(sats, x)
@@ -61,8 +62,64 @@ def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int 
         if np.linalg.norm(dx[:3]) < 1e-4:
             break
     rng, _ = geometric_range_m(sats, x)
-    q = float(np.sum(((pr - rng - c[col]) * w) ** 2))
+    return (pr - rng - c[col]) * w, dof
+
+
+def residuals_at(ep: GnssEpoch, antenna_ecef_m: np.ndarray, single_differences: bool = False,
+                 singletons: bool = False, unbiased: bool = False) -> np.ndarray:
+    """(m,) normalised clock-free residuals of the epoch's signals at a given antenna position.
+
+    Pseudoranges (or, with ``single_differences`` and a base, single differences) minus the
+    ranges from ``antenna_ecef_m`` (ECEF metres), each constellation's median taken off (its
+    receiver clock), over their sigmas. No fit: at a position the epoch did not make (a
+    prediction), one signal's error stays in its own residual. A constellation's only signal
+    is left out (its clock takes it), or with ``singletons`` kept as a zero. ``unbiased``: a
+    constellation's n residuals times sqrt(n / (n - 1)), the variance its clock took, and for
+    odd n without the median signal's own (a zero), so that their squares estimate the sigmas'
+    scale squared. Empty without a position.
+    """
+    sd = single_differences and ep.sd_m is not None and ep.sd_sigma_m is not None
+    y, sig = (ep.sd_m, ep.sd_sigma_m) if sd else (ep.pr_m, ep.pr_sigma_m)
+    ok = np.isfinite(y) & np.isfinite(sig) & (sig > 0)
+    a = np.asarray(antenna_ecef_m, float)
+    if not ok.any() or a.shape != (3,) or not np.isfinite(a).all():
+        return np.zeros(0)
+    rng, _ = geometric_range_m(ep.sat_pos_ecef_m[ok], a)
+    r = y[ok] - rng + C_M_S * ep.sat_clk_s[ok]
+    sy = ep.system[ok]
+    keep = np.zeros(r.size, bool)
+    for s in np.unique(sy):
+        m = sy == s
+        r[m] -= np.median(r[m])
+        n = int(m.sum())
+        if n >= 2 and unbiased:
+            r[m] *= np.sqrt(n / (n - 1))
+            if n % 2:  # the median signal's own residual is exactly zero: no information
+                idx = np.flatnonzero(m)
+                m = m.copy()
+                m[idx[np.argmin(np.abs(r[idx]))]] = False
+        keep |= m if (singletons or n >= 2) else False
+    return (r / sig[ok])[keep]
+
+
+def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int = 2,
+                         iterations: int = 5) -> tuple[bool, float, int]:
+    """Is the epoch's snapshot fix consistent with its own pseudoranges? (ok, q, dof).
+
+    The chi-square test of the weighted residual sum q of :func:`snapshot_residuals` (the
+    pseudoranges) against ``probability`` with dof = measurements - 3 - clocks; not consistent
+    with fewer than ``min_redundancy`` degrees of freedom (nothing to test) or without a fix. A
+    fix in a deep canyon with an NLOS signal in it fails: the 16-beam canyon's first twelve fixes
+    (140-350 m off) gave q = 56-218 on 3-8 dof, the first that passed was 4 m off.
+    """
+    dof = redundancy(ep)
+    if dof < max(min_redundancy, 1):
+        return False, float("nan"), dof
+    from scipy.stats import chi2
+
+    z, _ = snapshot_residuals(ep, False, iterations)
+    q = float(np.sum(z ** 2))
     return bool(q <= chi2.ppf(probability, dof)), q, dof
 
 
-__all__ = ["redundancy", "snapshot_consistency"]
+__all__ = ["redundancy", "residuals_at", "snapshot_consistency", "snapshot_residuals"]

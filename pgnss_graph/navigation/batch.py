@@ -26,6 +26,7 @@ from ..factors import keys as K
 from ..factors.lidar_odometry import lidar_odometry_factor
 from ..factors.pose_prior import position_prior_factor
 from ..factors.robust import robustify
+from ..gnss.noise_scale import scaled_epoch
 from ..trajectory import Trajectory
 from .matching import CityModelMatcher, PriorMatch, freed_match
 from .navigator import EpochRecord, Navigator, heading_stand_in
@@ -97,7 +98,7 @@ class OfflineBatch:
                 R_att = ahrs if ahrs is not None else R_att
             d = dec.decide(r.epoch, R_att, np.asarray(pose.translation()), r.lidar)
             self.decisions[k] = d
-            out.append(d.apply(r.epoch))
+            out.append(d.apply(scaled_epoch(r.epoch, r.noise_scale)))
         return out
 
     def rematch(self, est: Trajectory, matcher: CityModelMatcher) -> None:

@@ -32,8 +32,9 @@ from ..factors import keys as K
 from ..factors.lidar_odometry import lidar_odometry_factor
 from ..factors.pose_prior import position_prior_factor
 from ..factors.robust import robustify
-from ..gnss.constants import C_M_S
+from ..gnss.consistency import residuals_at
 from ..gnss.epochs import GnssEpoch
+from ..gnss.noise_scale import NoiseScale
 from ..lidar.odometry import RelativePose
 from ..platform import Platform
 from ..sensors.imu import ImuStream
@@ -93,6 +94,7 @@ class EpochRecord:
     lidar: LidarEpoch | None
     d_ep_fr: np.ndarray | None
     odometry_verdict: OdometryVerdict | None = None  # the gate's decision (``odometry``: None if rejected)
+    noise_scale: float = 1.0  # the pseudorange sigmas' scale at this epoch (``gnss.noise_scale``)
 
 
 class Navigator:
@@ -135,6 +137,7 @@ class Navigator:
         self._prior_kernel = (r.kernel, r.k)
         self.odometry_gate = OdometryGate(settings.fusion.odometry_gate, settings.fusion.odometry.degenerate_below)
         self.undifferenced = g.pseudorange_mode == PseudorangeMode.UNDIFFERENCED
+        self.noise_scale = NoiseScale(g.noise_scale, single_differences=not self.undifferenced)
         self.k = -1
         self._t_last: float | None = None
         self._state_k: dict[int, int] = {}     # state index -> epoch number
@@ -256,7 +259,9 @@ class Navigator:
             # the shadow-matching fix is a better linearisation point than an uncertain prediction
             body = dec.shadow.antenna_enu_m - guess.rotation().matrix() @ np.asarray(self.platform.lever_arm_m, float)
             guess = gtsam.Pose3(guess.rotation(), gtsam.Point3(*body))
-        used = dec.apply(ep)
+        # the residuals at the prediction tell the noise scale (gnss.noise_scale), before the epoch's factors
+        ant_pred = np.asarray(self.builder.T.transformFrom(guess.transformFrom(self.builder.lever)))
+        used, scale = self.noise_scale.decide(dec, ep, ant_pred)
         graph = gtsam.NonlinearFactorGraph()
         v_odo = None
         if rel is not None:
@@ -302,7 +307,7 @@ class Navigator:
         if pm is not None and pm.ok:
             self._sigma_h = min(self._sigma_h, float(np.sqrt(0.5 * np.trace(pm.cov_enu_m2[:2, :2]))) + 0.5)
         self.history.append(out)
-        self._record(EpochRecord(k, j, ep, used, dec, rel, pm, le, d_ep_fr, v_odo))
+        self._record(EpochRecord(k, j, ep, used, dec, rel, pm, le, d_ep_fr, v_odo, scale))
         res = [out]
         for left in est.left:
             kk = self._state_k.get(left.k)
@@ -443,23 +448,15 @@ def predict_with_odometry(last: gtsam.Pose3, rel: RelativePose, motion: gtsam.Po
 
 def residual_scale(ep: GnssEpoch, antenna_ecef_m: np.ndarray, single_differences: bool) -> float:
     """Robust scale (1.4826 median |z|) of the epoch's clock-free normalised residuals at the
-    antenna: pseudoranges (or single differences) minus ranges, each constellation's median
-    (its clock) removed, over their sigmas. 1 when they fit their noise model; 1 with fewer
-    than five measurements."""
-    from ..gnss.geometry import geometric_range_m
-
+    antenna (``gnss.consistency.residuals_at``: pseudoranges or single differences minus ranges,
+    each constellation's median, its clock, removed, over their sigmas; a constellation's only
+    signal counts as a zero). 1 when they fit their noise model; 1 with fewer than five
+    measurements."""
     y = ep.sd_m if single_differences and ep.sd_m is not None else ep.pr_m
     sig = ep.sd_sigma_m if single_differences and ep.sd_sigma_m is not None else ep.pr_sigma_m
-    ok = np.isfinite(y) & np.isfinite(sig)
-    if ok.sum() < 5 or not np.isfinite(antenna_ecef_m).all():
+    if int((np.isfinite(y) & np.isfinite(sig)).sum()) < 5 or not np.isfinite(antenna_ecef_m).all():
         return 1.0
-    rng, _ = geometric_range_m(ep.sat_pos_ecef_m[ok], antenna_ecef_m)
-    r = y[ok] - rng + C_M_S * ep.sat_clk_s[ok]
-    sy = ep.system[ok]
-    for s in np.unique(sy):
-        m = sy == s
-        r[m] -= np.median(r[m])
-    z = r / sig[ok]
+    z = residuals_at(ep, antenna_ecef_m, single_differences, singletons=True)
     return float(1.4826 * np.median(np.abs(z)))
 
 

@@ -29,6 +29,7 @@ from ..estimators.ukf.smoother import SmootherStep, rts_smooth
 from ..factors.geometry import ecef_T_enu
 from ..gnss.consistency import snapshot_consistency
 from ..gnss.epochs import GnssEpoch
+from ..gnss.noise_scale import NoiseScale
 from ..platform import Platform
 from ..sensors.imu import ImuStream
 from .events import Event, GnssEvent, ImuEvent, LidarEvent, OrderChecker
@@ -69,6 +70,9 @@ class UkfNavigator:
             f = front.fusion
             self.matcher = CityModelMatcher(fps, platform.T_body_lidar, f.matching, f.covariance, f.features,
                                             window_s=front.graph.lag_s)
+        # the filter takes double differences wherever there is a base (``_gnss_update``)
+        self.noise_scale = NoiseScale(front.graph.noise_scale, single_differences=True)
+        self._scale = 1.0
         self.lever = np.asarray(platform.lever_arm_m, float)
         self.T_ecef_enu = ecef_T_enu(platform.frame)
         self.omega_ie = earth_rate_enu(platform.frame) if settings.earth_rate else np.zeros(3)
@@ -238,7 +242,7 @@ class UkfNavigator:
                 rel = None
         self._updates(ep, k, pm, lost, just_started)
         ukf = self.ukf
-        self._record(EpochRecord(k, k, ep0, ep, dec, rel, pm, le, d_ep_fr, verdict))
+        self._record(EpochRecord(k, k, ep0, ep, dec, rel, pm, le, d_ep_fr, verdict, self._scale))
         if not (np.isfinite(ukf.P).all() and np.isfinite(ukf.x.vec).all()):
             self.counts["resets"] += 1  # diverged: start again from the next epochs' GNSS
             self.ukf, self._buf, self._last_k = None, [], -1
@@ -308,7 +312,9 @@ class UkfNavigator:
         Pp = ukf.block_cov("p")
         sigma_h = float(np.sqrt(max(0.5 * (Pp[0, 0] + Pp[1, 1]), 0.0)))
         dec = self.decider.decide(ep0, R_att, np.asarray(pose.translation()), le, sigma_h)
-        return dec, dec.apply(ep0), pm, le, d_ep_fr, lost
+        ant_pred = np.asarray(self.T_ecef_enu.transformFrom(pose.transformFrom(self.lever)))
+        used, self._scale = self.noise_scale.decide(dec, ep0, ant_pred)
+        return dec, used, pm, le, d_ep_fr, lost
 
     def _gnss_update(self, ukf: Ukf, ep):
         use_sd = ep.sd_m is not None and int(np.isfinite(ep.sd_m).sum()) >= 2
