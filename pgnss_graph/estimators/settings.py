@@ -56,7 +56,8 @@ class GraphSettings(BaseModel):
 
     ``noise_scale``: the pseudorange sigmas (``pseudorange_sigma0_m`` and the variance model)
     scaled online by the residuals at the navigators' predictions (``gnss.noise_scale``; the
-    UKF navigator takes the same). Units are in the names. PSDs: ``accel_psd_m2_s3`` white-noise acceleration (``outage_accel_psd_m2_s3``
+    UKF navigator takes the same). Units are in the names. PSDs: ``accel_psd_m2_s3``
+    white-noise acceleration (``outage_accel_psd_m2_s3``
     into a state without GNSS measurements); ``rot_psd_rad2_s``
     attitude random walk; ``clock_bias_psd_s2_s`` / ``clock_drift_psd_s2_s3`` receiver clock bias
     and drift random walks.
