@@ -42,8 +42,8 @@ def short():
 
 @pytest.mark.xfail(strict=True, reason="missed since the hilly physics (issue 14): the drive's 17 accepted "
                    "matches are 1.1 m off on average (stated 1.8 m), one map error for 30 s; the GNSS alone "
-                   "smooths to 0.72 m, fusion_batch 1.08 m (before issue 17: 0.61 and 1.17 m; 0.49 m "
-                   "without the matches)")
+                   "smooths to 0.45 m, fusion_batch 0.69 m with the GNSS noise scale (without it 0.72 and "
+                   "1.08 m; before issue 17: 0.61 and 1.17 m; 0.49 m without the matches)")
 def test_short_drive_batch_fusion_is_not_worse_than_gnss_alone(short):
     """30 s of the built-in city (measured with the wave-1 physics: fusion_batch 0.86 m, fgo_batch 0.91 m)."""
     assert short["fusion_batch"] <= short["fgo_batch"]
@@ -51,9 +51,9 @@ def test_short_drive_batch_fusion_is_not_worse_than_gnss_alone(short):
 
 # not strict: since issue 17 the two are 3 mm apart (fusion_fixed_lag 1.093 m, fgo_fixed_lag 1.090 m),
 # which another CPU's rounding may turn either way
-@pytest.mark.xfail(strict=False, reason="missed by 3 mm: the drive's accepted matches share one map error (1.1 m "
-                   "mean) for 30 s, which the GNSS alone does not have (fusion_fixed_lag 1.093 m, "
-                   "fgo_fixed_lag 1.090 m)")
+@pytest.mark.xfail(strict=False, reason="missed: the drive's accepted matches share one map error (1.1 m "
+                   "mean) for 30 s, which the GNSS alone does not have (fusion_fixed_lag 0.70 m, "
+                   "fgo_fixed_lag 0.41 m with the GNSS noise scale; without it 1.093 and 1.090 m)")
 def test_short_drive_fixed_lag_fusion_is_not_worse_than_gnss_alone(short):
     assert short["fusion_fixed_lag"] <= short["fgo_fixed_lag"]
 
