@@ -46,6 +46,10 @@ def test_run_folder_holds_everything(tiny_run_config, tmp_path):
     assert "fgo_fixed_lag" in m["causality"]["online"] and "fgo_batch" in m["causality"]["offline_look_ahead"]
     report = (out / "report.md").read_text()
     assert "| fgo_batch |" in report and "availability" in report and "plots/error_cdf.png" in report
+    # the GNSS noise scale each online navigator weighed its pseudoranges with (gnss.noise_scale)
+    sc = m["gnss_noise_scale"]["fgo_fixed_lag"]
+    assert sc["epochs"] == 13 and 0.05 <= sc["min"] <= sc["median"] <= sc["max"] <= 1.0
+    assert "GNSS noise scale" in report and "`fgo_fixed_lag` median" in report
     for p in ("error_over_time", "error_cdf", "trajectories"):
         assert (out / "plots" / f"{p}.png").stat().st_size > 10_000
     cfg = yaml.safe_load((out / "config.yaml").read_text())

@@ -155,6 +155,12 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
         lines += ["", "Factor graph against the reference UKF on the same measurements: " + "; ".join(
             f"`{n}` {v:.2f} m vs `ukf` {u:.2f} m ({'better' if v < u else 'WORSE'} by {abs(u - v):.2f} m, "
             f"{100 * abs(u - v) / u:.0f} %)" for n, v in duel) + "."]
+    sc = metrics.get("gnss_noise_scale")
+    if sc:
+        lines += ["", "GNSS noise scale (the pseudorange sigmas times the scale the residuals at each "
+                  "navigator's prediction give, `graph.noise_scale`): " + "; ".join(
+                      f"`{n}` median {v['median']:.2f} ({v['min']:.2f}-{v['max']:.2f}, below 1 at "
+                      f"{100 * v['share_below_1']:.0f} % of {v['epochs']} epochs)" for n, v in sc.items()) + "."]
     nl = metrics.get("nlos")
     if nl:
         lines += ["", "## Perceived-environment NLOS", ""]

@@ -169,6 +169,9 @@ class RunOutputs:
         if city:
             metrics["city"] = city
         self.matched = matched
+        scales = _noise_scale_block(st.navigators)
+        if scales:
+            metrics["gnss_noise_scale"] = scales
         fusion_block, fusion_plots = self._fusion()
         if fusion_block:
             metrics["fusion"] = fusion_block
@@ -466,6 +469,21 @@ class RunOutputs:
             paths.append(trajectories_over_map(tracks, pdir / "trajectories.png", data.footprints_xy,
                                                truth_enu, f"{data.name}: trajectories"))
         return paths
+
+
+def _noise_scale_block(navigators: dict) -> dict:
+    """Per online navigator, the pseudorange sigmas' scale over its epochs (``gnss.noise_scale``)."""
+    names = {"fgo": "fgo_fixed_lag", "fusion": "fusion_fixed_lag", "city": "fgo_city_fixed_lag", "ukf": "ukf"}
+    out = {}
+    for key, name in names.items():
+        ns = getattr(navigators.get(key), "noise_scale", None)
+        if ns is None or not ns.s.enabled or not ns.history:
+            continue
+        v = np.array([x for _, x in ns.history], float)
+        out[name] = {"median": _round(np.median(v)), "p05": _round(np.percentile(v, 5)), "min": _round(v.min()),
+                     "max": _round(v.max()), "share_below_1": _round(float(np.mean(v < 1.0))),
+                     "epochs": int(v.size)}
+    return out
 
 
 def _odometry_gate_block(nav, ukf) -> dict:
