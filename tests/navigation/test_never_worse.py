@@ -79,13 +79,17 @@ def test_degenerate_odometry_scenarios(config):
 # Missed since the AHRS runs on the IMU's own samples and the ground is hilly (issue 14), measured
 # ukf / fgo_batch: open 1.67 / 0.27 m, corridor 5.46 / 3.63 m (it passed in another run:
 # the corridor varies from run to run), 16-beam canyon 3.63 / 1.54 m. With the near-true AHRS
-# and flat ground they held (0.34 / 0.28, 1.69 / 2.56, 1.42 / 1.67 m).
+# and flat ground they held (0.34 / 0.28, 1.69 / 2.56, 1.42 / 1.67 m). With the GNSS noise scale
+# (issue 17) the open area and the corridor hold again: 0.24 / 0.24 m and 2.16 / 11.73 m; the
+# 16-beam canyon does not (4.12 / 1.53 m).
 @pytest.mark.slow
 @pytest.mark.parametrize("config", [
-    pytest.param(DEGENERATE[0], marks=pytest.mark.xfail(strict=True, reason="missed: ukf 1.67 m, fgo_batch 0.27 m")),
-    pytest.param(DEGENERATE[1], marks=pytest.mark.xfail(strict=False, reason="missed in one of two runs: ukf "
-                                                        "5.46 m, fgo_batch 3.63 m")),
-    pytest.param(DEGENERATE[2], marks=pytest.mark.xfail(strict=True, reason="missed: ukf 3.63 m, fgo_batch 1.54 m")),
+    DEGENERATE[0],
+    pytest.param(DEGENERATE[1], marks=pytest.mark.xfail(strict=False, reason="varies from run to run: ukf "
+                                                        "2.16 m, fgo_batch 11.73 m with the noise scale "
+                                                        "(held); before it, missed in one of two runs")),
+    pytest.param(DEGENERATE[2], marks=pytest.mark.xfail(strict=True, reason="missed: ukf 4.12 m, fgo_batch 1.53 m "
+                                                        "(3.63 / 1.54 m before the GNSS noise scale)")),
 ])
 def test_degenerate_odometry_scenarios_ukf(config):
     m = _degenerate(config)
