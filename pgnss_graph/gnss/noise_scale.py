@@ -45,9 +45,9 @@ _CHI2_1_MEDIAN = 0.454936423119572  # median of a chi-square with one degree of 
 
 
 class ScaleStatistic(str, Enum):
-    """Which variance the scale estimates. ``median``: the core's (robust; for the graph, whose
-    robust kernels take the tails). ``mean_square``: every residual's, tails included (for a
-    Gaussian estimator that gates and weighs each update as it comes: the UKF)."""
+    """Which variance the scale estimates. ``median``: the core's (robust: the graph's kernels
+    and the UKF's gate take the tails). ``mean_square``: every residual's, tails included (tried
+    for the UKF: worse on the calibration canyon, 1.93 against 1.20 m; left as an option)."""
 
     MEDIAN = "median"
     MEAN_SQUARE = "mean_square"
