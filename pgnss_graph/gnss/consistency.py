@@ -24,19 +24,15 @@ def redundancy(ep: GnssEpoch) -> int:
     return int(ok.sum()) - 3 - len({str(x) for x in ep.system[ok]})
 
 
-def snapshot_residuals(ep: GnssEpoch, single_differences: bool = False,
-                       iterations: int = 5) -> tuple[np.ndarray, int]:
+def snapshot_residuals(ep: GnssEpoch, iterations: int = 5) -> tuple[np.ndarray, int]:
     """Normalised post-fit residuals of the epoch's least-squares fix: ((m,), dof).
 
     The fix solves position and one clock per constellation from ``spp_ecef_m`` with weights
-    ``1 / sigma^2``, on the pseudoranges (``pr_m`` / ``pr_sigma_m``) or, with
-    ``single_differences`` and a base, the single differences (``sd_m`` / ``sd_sigma_m``: the
-    double differences' information). The residuals are (measured - fitted) / sigma of the
-    measurements used; their sum of squares is chi-square with dof = m - 3 - clocks when the
-    sigmas are right. Empty with dof <= 0 or without a fix.
+    ``1 / pr_sigma_m^2`` on the pseudoranges. The residuals are (measured - fitted) / sigma of
+    the measurements used; their sum of squares is chi-square with dof = m - 3 - clocks when
+    the sigmas are right. Empty with dof <= 0 or without a fix.
     """
-    sd = single_differences and ep.sd_m is not None and ep.sd_sigma_m is not None
-    y, sig = (ep.sd_m, ep.sd_sigma_m) if sd else (ep.pr_m, ep.pr_sigma_m)
+    y, sig = ep.pr_m, ep.pr_sigma_m
     ok = np.isfinite(y) & np.isfinite(sig) & (sig > 0)
     if not np.isfinite(ep.spp_ecef_m).all() or ok.sum() == 0:
         return np.zeros(0), 0
@@ -117,7 +113,7 @@ def snapshot_consistency(ep: GnssEpoch, probability: float, min_redundancy: int 
         return False, float("nan"), dof
     from scipy.stats import chi2
 
-    z, _ = snapshot_residuals(ep, False, iterations)
+    z, _ = snapshot_residuals(ep, iterations)
     q = float(np.sum(z ** 2))
     return bool(q <= chi2.ppf(probability, dof)), q, dof
 

@@ -451,13 +451,9 @@ def residual_scale(ep: GnssEpoch, antenna_ecef_m: np.ndarray, single_differences
     antenna (``gnss.consistency.residuals_at``: pseudoranges or single differences minus ranges,
     each constellation's median, its clock, removed, over their sigmas; a constellation's only
     signal counts as a zero). 1 when they fit their noise model; 1 with fewer than five
-    measurements."""
-    y = ep.sd_m if single_differences and ep.sd_m is not None else ep.pr_m
-    sig = ep.sd_sigma_m if single_differences and ep.sd_sigma_m is not None else ep.pr_sigma_m
-    if int((np.isfinite(y) & np.isfinite(sig)).sum()) < 5 or not np.isfinite(antenna_ecef_m).all():
-        return 1.0
+    measurements or without a finite antenna."""
     z = residuals_at(ep, antenna_ecef_m, single_differences, singletons=True)
-    return float(1.4826 * np.median(np.abs(z)))
+    return float(1.4826 * np.median(np.abs(z))) if z.size >= 5 else 1.0
 
 
 __all__ = ["Navigator", "NavEstimate", "EpochRecord", "predict_with_odometry", "residual_scale"]
