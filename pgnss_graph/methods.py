@@ -36,10 +36,15 @@ _EXTRA = {Method.FGO_BATCH: ("fgo_batch_raw",), Method.FGO_FIXED_LAG: ("fgo_fixe
           Method.FGO_CITY_FIXED_LAG: ("fgo_city_fixed_lag_filter", "fgo_city_fixed_lag_oracle")}
 
 
+#: the corrected-epoch table's evaluation-only snapshot oracles of a run with ``wls_nc`` and a
+#: simulator's per-signal truth (``metrics.json`` ``nlos_epochs`` keys, not trajectories)
+NLOS_ORACLES = ("wls_exclude_true_nlos_oracle", "wls_nc_true_excess_oracle")
+
+
 def trajectories_of(method: Method | str) -> tuple[str, ...]:
     """Names of the trajectories a run of ``method`` can write (``metrics.json`` keys)."""
     m = Method(method)
     return (m.value, *_EXTRA.get(m, ()))
 
 
-__all__ = ["Method", "SNAPSHOT_METHODS", "CITY_METHODS", "trajectories_of"]
+__all__ = ["Method", "SNAPSHOT_METHODS", "CITY_METHODS", "NLOS_ORACLES", "trajectories_of"]

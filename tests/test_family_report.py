@@ -42,6 +42,16 @@ def test_each_bound_can_fail(tmp_path):
     assert "| 1.80 (1.20) |" in text  # the UKF with its smoothing
 
 
+def test_the_oracles_of_the_corrected_epochs_are_shown_against_wls(tmp_path):
+    r = read_member(_run(tmp_path, "e", GOOD, {"wls": 20.0, "wls_nc": 18.0, "wls_exclude_true_nlos_oracle": 19.0,
+                                               "wls_nc_true_excess_oracle": 10.0}))
+    assert r.corrected_ratio("wls_exclude_true_nlos_oracle") == pytest.approx(0.95)
+    assert r.corrected_ratio("wls_nc_true_excess_oracle") == pytest.approx(0.5)
+    assert "| 0.95, 0.50 |" in family_table([r])
+    # a run without them (a real drive, no per-signal truth): dashes, not zeros
+    assert "| -, - |" in family_table([read_member(_run(tmp_path, "f", GOOD, {"wls": 20.0, "wls_nc": 18.0}))])
+
+
 def test_missing_figures_are_not_passed_off(tmp_path):
     h = {k: v for k, v in GOOD.items() if k != "ukf"}
     r = read_member(_run(tmp_path, "c", h, {}))

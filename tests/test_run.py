@@ -50,6 +50,11 @@ def test_run_folder_holds_everything(tiny_run_config, tmp_path):
     sc = m["gnss_noise_scale"]["fgo_fixed_lag"]
     assert sc["epochs"] == 13 and 0.05 <= sc["min"] <= sc["median"] <= sc["max"] <= 1.0
     assert "GNSS noise scale" in report and "`fgo_fixed_lag` median" in report
+    # the corrected epochs' table has its two truth oracles beside wls and wls_nc
+    ne = m["nlos_epochs"]
+    assert {"wls", "wls_nc", "wls_exclude_true_nlos_oracle", "wls_nc_true_excess_oracle"} <= set(ne)
+    assert len({ne[k]["n_epochs"] for k in ("wls", "wls_nc", "wls_exclude_true_nlos_oracle")}) == 1
+    assert "wls_exclude_true_nlos_oracle" not in m["methods"]  # evaluation only, not a method
     for p in ("error_over_time", "error_cdf", "trajectories"):
         assert (out / "plots" / f"{p}.png").stat().st_size > 10_000
     cfg = yaml.safe_load((out / "config.yaml").read_text())

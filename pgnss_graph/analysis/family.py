@@ -6,7 +6,10 @@ other latitudes, building heights, street widths, LiDARs and IMUs. None of them 
 or calibrate anything (the calibration scenarios are ``calibration_canyon*.yaml``). This module
 reads the run folders ``pgnss run`` wrote (``metrics.json``) and checks, per member:
 
-- ``wls_nc`` <= 0.85 x ``wls`` (2D mean) on the epochs where a correction was applied;
+- ``wls_nc`` <= 0.85 x ``wls`` (2D mean) on the epochs where a correction was applied; beside it
+  the two oracles of those epochs (the run's ``nlos_epochs``, evaluation only): the snapshot
+  without every truly NLOS signal, and ``wls_nc`` with true excess paths. Where the first is
+  not below 0.85 x ``wls``, no exclusion rule can meet the bound there;
 - ``fusion_batch`` <= 1.2 m and ``fusion_fixed_lag`` <= 1.4 m (2D mean);
 - the graph ahead of the UKF (``fusion_fixed_lag`` zero-delay and ``fusion_batch`` against ``ukf``),
   and, like for like, the graph's offline smoother ahead of the UKF's (``fusion_batch`` against
@@ -20,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import InputFileError
+from ..methods import NLOS_ORACLES
 
 #: the family's bounds (issue 17)
 WLS_NC_RATIO_MAX = 0.85
@@ -33,7 +37,7 @@ class FamilyRow:
 
     name: str
     h_mean_m: dict[str, float | None]
-    corrected: dict[str, float | None]  #: 2D mean on the corrected epochs (wls, wls_nc)
+    corrected: dict[str, float | None]  #: 2D mean on the corrected epochs (wls, wls_nc, the oracles)
     n_corrected_epochs: int
     nlos_precision: float | None
     nlos_recall: float | None
@@ -42,7 +46,11 @@ class FamilyRow:
 
     @property
     def wls_nc_ratio(self) -> float | None:
-        a, b = self.corrected.get("wls_nc"), self.corrected.get("wls")
+        return self.corrected_ratio("wls_nc")
+
+    def corrected_ratio(self, name: str) -> float | None:
+        """``name`` against ``wls`` on the corrected epochs (None where either is missing)."""
+        a, b = self.corrected.get(name), self.corrected.get("wls")
         return None if a is None or not b else a / b
 
 
@@ -69,7 +77,8 @@ def read_member(run_dir: Path) -> FamilyRow:
     names = ("wls", "wls_nc", "fgo_batch", "fgo_fixed_lag", "fusion_batch", "fusion_fixed_lag",
              "fusion_fixed_lag_filter", "ukf", "ukf_smoothed")
     ne = m.get("nlos_epochs", {}) or {}
-    corrected = {k: (None if k not in ne else float(ne[k]["h_mean_m"])) for k in ("wls", "wls_nc")}
+    corrected = {k: (None if k not in ne or ne[k]["h_mean_m"] is None else float(ne[k]["h_mean_m"]))
+                 for k in ("wls", "wls_nc") + NLOS_ORACLES}
     nl = m.get("nlos") or {}
     row = FamilyRow(str(m.get("dataset") or Path(run_dir).name), {k: h(k) for k in names}, corrected,
                     int(ne.get("wls", {}).get("n_epochs", 0)),
@@ -100,14 +109,15 @@ def family_table(rows: list[FamilyRow]) -> str:
     def f(v, fmt="{:.2f}"):
         return "-" if v is None else fmt.format(v)
 
-    lines = ["| member | wls (avail.) | wls_nc / wls, corrected epochs | NLOS P / R | fgo_batch | fgo_fixed_lag | "
-             "fusion_batch | fusion_fixed_lag (zero-delay) | ukf (smoothed) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| member | wls (avail.) | wls_nc / wls, corrected epochs | oracles / wls: exclusion, true excess | "
+             "NLOS P / R | fgo_batch | fgo_fixed_lag | fusion_batch | fusion_fixed_lag (zero-delay) | ukf (smoothed) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         hm = r.h_mean_m
         lines.append(
             f"| {r.name} | {f(hm['wls'])} ({f(r.wls_availability and 100 * r.wls_availability, '{:.0f}')} %) | "
             f"{f(r.corrected['wls_nc'])} / {f(r.corrected['wls'])} = {f(r.wls_nc_ratio)} ({r.n_corrected_epochs}) | "
+            f"{f(r.corrected_ratio(NLOS_ORACLES[0]))}, {f(r.corrected_ratio(NLOS_ORACLES[1]))} | "
             f"{f(r.nlos_precision)} / {f(r.nlos_recall)} | {f(hm['fgo_batch'])} | {f(hm['fgo_fixed_lag'])} | "
             f"{f(hm['fusion_batch'])} | {f(hm['fusion_fixed_lag'])} ({f(hm['fusion_fixed_lag_filter'])}) | "
             f"{f(hm['ukf'])} ({f(hm['ukf_smoothed'])}) |")

@@ -174,7 +174,11 @@ def write_report(path: str | Path, dataset: str, metrics: dict, stats: dict[str,
                      "(one frame per GNSS epoch).")
         t2 = metrics.get("nlos_epochs")
         if t2:
-            lines += ["", "Only epochs where a correction was applied (Wen et al. Table II):", "",
+            lines += ["", "Only epochs where a correction was applied (Wen et al. Table II). The two "
+                      "`_oracle` rows use the simulator's per-signal truth (evaluation only): the "
+                      "snapshot without every truly NLOS signal, and `wls_nc` with true excess paths "
+                      "for its corrections; where the first is no better than `wls`, no exclusion rule "
+                      "can beat `wls` on these epochs:", "",
                       "| method | mean (m) | std (m) | RMS (m) | availability | epochs |", "|---|---|---|---|---|---|"]
             for name, m in t2.items():
                 lines.append(f"| {name} | {_fmt('m', m['h_mean_m'])} | {_fmt('m', m['h_std_m'])} | "

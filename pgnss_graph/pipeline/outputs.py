@@ -16,6 +16,7 @@ from .. import __version__
 from ..errors import OutputError
 from ..evaluation.metrics import ErrorStats, MatchedErrors, epoch_error_table, error_stats, match
 from ..io.solution_files import check_writable_folder, write_epoch_errors, write_json
+from ..methods import NLOS_ORACLES
 from ..navigation.nlos import decisions_per_record
 from .stages import Stages
 
@@ -245,13 +246,35 @@ class RunOutputs:
         corrected[rc.epoch[pr.action == "corrected"]] = True
         corrected_t = gps_seconds(rc.epoch_week, rc.epoch_tow_s)[corrected]
         table2 = {}
-        for name, mm in matched.items():
+        on_corrected = dict(matched)
+        if tn is not None and "wls_nc" in matched and self.data.truth is not None:
+            on_corrected.update(self._nlos_oracles(pr, tn))
+        for name, mm in on_corrected.items():
             sel = np.isin(np.round(mm.t_gps_s), np.round(corrected_t))
             if np.any(sel):
                 s = error_stats(MatchedErrors(mm.t_gps_s[sel], mm.err_enu_m[sel], mm.available[sel]))
                 table2[name] = {k: _round(getattr(s, k)) for k in ("h_mean_m", "h_std_m", "h_rms_m", "availability")}
                 table2[name]["n_epochs"] = s.n_epochs
         return block, table2
+
+    def _nlos_oracles(self, pr, truth_nlos: np.ndarray) -> dict[str, MatchedErrors]:
+        """``wls_exclude_true_nlos_oracle``: the snapshot WLS without every truly NLOS signal the
+        navigator decided on (with ``wls_nc``'s geometry rescue); ``wls_nc_true_excess_oracle``:
+        ``wls_nc``'s decisions with each correction replaced by the simulator's true excess path.
+        Whether ``wls_nc``'s bound can be met at all there: where the first is no better than
+        ``wls``, no exclusion rule can meet it."""
+        from ..analysis.signal_truth import signal_truth
+
+        st, d = self.st, self.data
+        restore = self.cfg.perception.wls_nc_restore
+        out = {}
+        var = np.where(truth_nlos & pr.evaluated, np.inf, 0.0)
+        out[NLOS_ORACLES[0]] = st.snapshot_decided(NLOS_ORACLES[0], np.zeros(var.size), var, restore)
+        sig = signal_truth(d.satellites_csv, st.gnss().rover)
+        corr = pr.action == "corrected"
+        excess = np.where(corr, np.nan_to_num(sig.excess_m), pr.excess_m)
+        out[NLOS_ORACLES[1]] = st.snapshot_decided(NLOS_ORACLES[1], excess, pr.extra_var_m2, restore)
+        return {k: match(v, d.truth) for k, v in out.items()}
 
     def _skyplots(self) -> list[Path]:
         from ..evaluation.plots import skyplot

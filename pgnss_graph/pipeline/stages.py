@@ -334,9 +334,6 @@ class Stages:
         signals back, down-weighted (``perception.wls_nc_restore``); ``model_blocked_only``: only
         the decisions on signals the city model blocks (the navigator's C/N0-only down-weighting
         is the graph's, not the snapshot's: where the model blocks nothing, ``wls_city`` is ``wls``)."""
-        from ..perception.nlos import NlosConfig
-        from ..perception.wls_nc import restore_for_geometry
-
         t0 = time.perf_counter()
         rc = self.gnss().rover
         excess = np.zeros(rc.pr_m.size)
@@ -347,15 +344,31 @@ class Stages:
                 m = d.model_blocked if model_blocked_only else np.ones(d.sat.size, bool)
                 excess[d.rec_index[m]] = d.excess_m[m]
                 var[d.rec_index[m]] = d.extra_var_m2[m]
+        tj = self.snapshot_decided(name, excess, var, restore)
+        tj.runtime_s = time.perf_counter() - t0 + float(np.sum(nav.front_end_s))
+        return tj
+
+    def snapshot_decided(self, name: str, excess_m: np.ndarray, extra_var_m2: np.ndarray,
+                         restore: bool = True) -> Trajectory:
+        """The snapshot WLS with per-record decisions: ``excess_m`` (n_records,) subtracted from
+        the pseudoranges, ``extra_var_m2`` (n_records,) added to their variances (inf: excluded);
+        ``restore``: epochs the exclusions would lose get their strongest excluded signals back,
+        down-weighted (``perception.wls_nc_restore``)."""
+        from ..perception.nlos import NlosConfig
+        from ..perception.wls_nc import restore_for_geometry
+
+        t0 = time.perf_counter()
+        rc = self.gnss().rover
+        var = np.asarray(extra_var_m2, float)
         scfg = self.spp_config("wls")
         wls = self.wls()
         if restore:
             var = restore_for_geometry(rc, var, wls.clock_systems, NlosConfig().downweight_sigma_m,
                                        wls.pos_ecef_m, scfg.max_gdop, scfg.elev_mask_deg)
-        extra = np.where(np.isfinite(var), excess, np.nan)
+        extra = np.where(np.isfinite(var), excess_m, np.nan)
         sol = solve_snapshot(rc, scfg, self.data.nav, x0_ecef_m=self.data.rover.header.approx_pos_ecef_m,
                              extra_m=extra, var_extra_m2=np.where(np.isfinite(var), var, 0.0), method=name)
-        return snapshot_trajectory(sol, name, time.perf_counter() - t0 + float(np.sum(nav.front_end_s)))
+        return snapshot_trajectory(sol, name, time.perf_counter() - t0)
 
     # -- the city methods with the decisions at the true position (evaluation only) ----------
     def city_oracle(self) -> dict[str, Trajectory]:
