@@ -151,6 +151,12 @@ class PerceptionSettings(_Model):
     correction as the reflection model gives it (Wen et al.).
     ``check_sigmas``: the excess must be this many residual standard deviations (the prediction's
     horizontal sigma and 1 m of code noise) from zero for the test to decide.
+    ``unmapped_wall_height``: the height of a wall whose top the LiDAR did not see and which no
+    footprint edge of the city model explains, where the model covers the place (a footprint
+    edge within 50 m): 'observed', its observed top (a lower bound: the map says no building
+    stands there, so it is a tree crown, a vehicle, a hoarding, or a building the map lacks);
+    'default', ``default_height_m`` (the height of a building the LiDAR cannot see the top of).
+    Without a city model every such wall takes the default.
     """
 
     enabled: Optional[bool] = None
@@ -158,6 +164,7 @@ class PerceptionSettings(_Model):
     imu_topic: Optional[str] = "/imu/data"
     default_height_m: float = Field(40.0, gt=0)
     use_city_model: bool = True
+    unmapped_wall_height: str = Field("observed", pattern="^(observed|default)$")
     cn0_deficit_db: Optional[float] = Field(3.0, ge=0)
     margin_deg: float = 0.0
     no_reflector: str = Field("exclude", pattern="^(exclude|downweight)$")

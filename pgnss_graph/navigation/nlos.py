@@ -122,6 +122,7 @@ class NlosSettings(BaseModel):
     drop_model_blocked: str = "none"  # none | uncorrected | all
     cn0_deficit_db: float | None = 3.0
     default_height_m: float = 40.0
+    unmapped_observed: bool = True  # PerceptionSettings.unmapped_wall_height == 'observed'
     fov_top_deg: float = 10.0
     nlos: NlosConfig = NlosConfig()
     segmentation: SegmentationConfig = SegmentationConfig()
@@ -217,7 +218,8 @@ class NlosDecider:
             T = np.asarray(T_body_lidar, float)
             self.perception = PerceptionFrontEnd(
                 HeightSource(fps if settings.use_city_model_heights else [],
-                             default_height_m=settings.default_height_m),
+                             default_height_m=settings.default_height_m,
+                             unmapped_observed=settings.unmapped_observed),
                 T[:3, :3], T[:3, 3], fov_top_deg=settings.fov_top_deg, nlos=settings.nlos,
                 seg=settings.segmentation, surf=settings.surfaces)
         self.envelope = envelope if envelope is not None else OnlineCn0Envelope()

@@ -88,7 +88,8 @@ class NavigatorSettings(NavigatorOptions):
             complete_with_city_model=p.city_model_nlos and p.use_city_model,
             use_city_model_heights=p.use_city_model, drop_model_blocked=self.drop_model_blocked.value,
             cn0_deficit_db=p.cn0_deficit_db, default_height_m=p.default_height_m, nlos=nlos,
-            check_corrections=p.check_corrections, check_sigmas=p.check_sigmas)
+            unmapped_observed=p.unmapped_wall_height == "observed", check_corrections=p.check_corrections,
+            check_sigmas=p.check_sigmas)
 
     def envelope(self) -> OnlineCn0Envelope:
         return OnlineCn0Envelope(self.perception.cn0_prior)

@@ -25,14 +25,35 @@ from .surfaces import SurfaceConfig, Wall, WallMap, as_walls, transform_walls, w
 log = logging.getLogger("pgnss_graph.perception")
 
 
+#: a wall whose highest point is this far (rad) below the frame's top beam had its roof edge
+#: seen. Half a degree: less than the beam spacing of 16-64-beam sensors near their top beam
+#: (2 deg for a VLP-16), more than the elevation noise of a return. A denser sensor's wall just
+#: under the top beam counts as cut off, which keeps the default height (the old rule).
+ROOF_SEEN_MARGIN_RAD = float(np.deg2rad(0.5))
+
+
 @dataclass
 class FrameWalls:
-    """What one frame gave: walls in the sensor frame and the number of points used."""
+    """What one frame gave: walls in the sensor frame, the number of points used, and the
+    elevation of the frame's top beam (rad, sensor frame; None for an empty frame)."""
 
     walls: list[Wall]
     n_points: int
     n_clusters: int
     reason: str = ""
+    top_beam_el_rad: float | None = None
+
+
+def top_beam_elevation(points_sensor: np.ndarray) -> float:
+    """Elevation (rad, sensor frame) of the frame's top beam, from its returns: the 99.95th
+    percentile of the points' elevations (a few spurious returns above it do not count). In
+    the sensor's own frame this is the field of view's upper limit wherever something returned
+    there, whatever the sensor and however the vehicle pitches; where the top beam returned
+    nothing the limit is underestimated, which only makes walls count as cut off."""
+    p = np.asarray(points_sensor, float)
+    el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
+    k = min(el.size - 1, int(np.floor(0.9995 * (el.size - 1))))
+    return float(np.partition(el, k)[k])
 
 
 def detect_walls(points_sensor: np.ndarray, seg: SegmentationConfig, surf: SurfaceConfig,
@@ -52,7 +73,11 @@ def detect_walls(points_sensor: np.ndarray, seg: SegmentationConfig, surf: Surfa
     reason = "" if plane is not None else "no ground plane found (all points clustered)"
     clusters = cluster_points(p[~gmask], seg)
     walls = [w for c in clusters for w in walls_in_cluster(c, surf)]
-    return FrameWalls(walls, len(p), len(clusters), reason)
+    top = top_beam_elevation(p)
+    for w in walls:
+        # cut off by the field of view (its height unknown) or ending below it (roof edge seen)
+        w.roof_seen = bool(w.top_el_rad < top - ROOF_SEEN_MARGIN_RAD)
+    return FrameWalls(walls, len(p), len(clusters), reason, top)
 
 
 @dataclass

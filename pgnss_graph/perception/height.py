@@ -3,8 +3,15 @@ tall buildings off, so each wall's top edge is raised to the building's real hei
 
 Sources, in order: the city model (the footprint edge that matches the wall: parallel within
 ``max_angle_deg``, within ``max_offset_m``, overlapping), a list of heights by building id, the
-observed top when the LiDAR saw the roof edge (top below the field-of-view limit), else a
-default height.
+observed top when the LiDAR saw the roof edge; where the city model covers the place but no
+footprint edge explains the wall, its observed top too (``unmapped``: a tree crown, a vehicle, a
+building the map lacks; a lower bound); else a default height. Whether the roof edge was
+seen is measured per wall in the sensor frame: its highest return lies below the frame's top
+beam (``perception.frontend.detect_walls``; the sensor's real field of view, read off its
+returns). Walls without that measurement are judged against ``fov_top_deg``, the configured
+limit; a fixed 10 deg there took a VLP-16's (+15 deg) seen roofs of 3-10 m objects for cut-off
+buildings, raised them to the 40 m default and flagged line-of-sight satellites up to 55 deg
+NLOS (old town).
 """
 
 from __future__ import annotations
@@ -24,6 +31,11 @@ class HeightSource:
     default_height_m: float = 40.0
     max_angle_deg: float = 20.0
     max_offset_m: float = 6.0
+    #: a wall no footprint edge explains, its top not seen, where the map covers the place (an
+    #: edge midpoint within coverage_radius_m): True, its observed top (config.PerceptionSettings
+    #: .unmapped_wall_height); False, the default height
+    unmapped_observed: bool = True
+    coverage_radius_m: float = 50.0
 
     def __post_init__(self) -> None:
         e0, e1, h, ids = [], [], [], []
@@ -45,12 +57,23 @@ class HeightSource:
         if h is not None:
             w.height_m, w.height_source = h, "city model"
             return
-        r = abs(float(np.dot(np.asarray(sensor_enu_m)[:2] - w.p0, w.normal[:2])))
-        el_top = np.degrees(np.arctan2(w.z1 - sensor_enu_m[2], max(r, 1e-3)))
-        if el_top < fov_top_deg - 2.0:  # the beams went over the top: the roof edge was seen
+        if w.roof_seen is not None:  # measured in the sensor frame against the frame's top beam
+            seen = w.roof_seen
+        else:  # a wall given without that measurement: against the stated field of view
+            r = abs(float(np.dot(np.asarray(sensor_enu_m)[:2] - w.p0, w.normal[:2])))
+            seen = np.degrees(np.arctan2(w.z1 - sensor_enu_m[2], max(r, 1e-3))) < fov_top_deg - 2.0
+        if seen:  # the beams went over the top: the roof edge was seen
             w.height_m, w.height_source = w.z1, "observed"
+        elif self.unmapped_observed and self._covered(w):
+            w.height_m, w.height_source = w.z1, "unmapped"
         else:
             w.height_m, w.height_source = self.default_height_m, "default"
+
+    def _covered(self, w: Wall) -> bool:
+        if self._a.size == 0:
+            return False
+        mid = 0.5 * (w.p0 + w.p1)
+        return bool(np.min(np.linalg.norm(0.5 * (self._a + self._b) - mid, axis=1)) < self.coverage_radius_m)
 
     def _from_map(self, w: Wall) -> float | None:
         if self._a.size == 0:

@@ -51,6 +51,11 @@ class Wall:
     last_seen_s: float = 0.0
     height_m: float | None = None  # extended height (height source), None until set
     height_source: str = ""
+    #: elevation (rad, sensor frame) of the wall's highest point, and whether the LiDAR saw its
+    #: roof edge (the wall ends below the frame's top beam; None: not measured, see
+    #: ``perception.frontend.detect_walls``)
+    top_el_rad: float | None = None
+    roof_seen: bool | None = None
 
     @property
     def length_m(self) -> float:
@@ -94,7 +99,8 @@ def walls_in_cluster(c: Cluster, cfg: SurfaceConfig) -> list[Wall]:
             continue
         p0, p1 = centre[:2] + s_lo * along, centre[:2] + s_hi * along  # on the plane
         z_lo, z_hi = percentiles_1_99(inl[:, 2])
-        out.append(Wall(p0, p1, z_lo, z_hi, nh, len(inl)))
+        top_el = float(np.max(np.arctan2(inl[:, 2], np.hypot(inl[:, 0], inl[:, 1]))))
+        out.append(Wall(p0, p1, z_lo, z_hi, nh, len(inl), top_el_rad=top_el))
     return out
 
 
@@ -129,7 +135,7 @@ def transform_walls(walls: list[Wall], R: np.ndarray, t: np.ndarray) -> list[Wal
         n /= np.linalg.norm(n)
         dz = (R @ np.array([*w.p0, w.z1]) + t)[2] - a[2]
         out.append(Wall(a[:2], b[:2], float(a[2]), float(a[2] + dz), n, w.n_points, w.hits,
-                        w.last_seen_s, w.height_m, w.height_source))
+                        w.last_seen_s, w.height_m, w.height_source, w.top_el_rad, w.roof_seen))
     return out
 
 
@@ -153,6 +159,11 @@ class WallMap:
             lo, hi = min(s), max(s)
             m.p0, m.p1 = m.p0 + lo * d, m.p0 + hi * d
             m.z0, m.z1 = min(m.z0, w.z0), max(m.z1, w.z1)
+            if w.height_source == "observed" and m.height_source in ("default", "unmapped"):
+                # a frame that saw the roof edge replaces the guess of frames that did not
+                m.height_m, m.height_source, m.roof_seen = w.height_m, w.height_source, True
+            elif w.height_source == m.height_source and m.height_source in ("observed", "unmapped"):
+                m.height_m = max(m.height_m, w.height_m)
             m.n_points += w.n_points
             if m.last_seen_s != t_s:
                 m.hits += 1

@@ -61,8 +61,10 @@ def test_corrections_follow_the_mirror_image_geometry():
     assert np.all(np.isinf(dec.extra_var_m2[dec.action == EXCLUDED]))
 
 
-def _scan(world: TriangleMesh, boxes_lo_hi=None, n_beams: int | None = None, with_ring: bool = False):
-    cfg = Lidar(columns=1024) if n_beams is None else Lidar(columns=1024, n_beams=n_beams)
+def _scan(world: TriangleMesh, boxes_lo_hi=None, n_beams: int | None = None, with_ring: bool = False,
+          fov_deg: tuple[float, float] | None = None):
+    kw = {} if fov_deg is None else {"vertical_fov_deg": fov_deg}
+    cfg = Lidar(columns=1024, **kw) if n_beams is None else Lidar(columns=1024, n_beams=n_beams, **kw)
     lid = LidarModel(cfg, np.eye(3), np.array([0.0, 0.0, 1.85]))
 
     class Static:
@@ -146,6 +148,101 @@ def test_height_extension_from_the_city_model():
     far = Wall(np.array([5.0, 30.0]), np.array([40.0, 30.0]), -0.2, 4.5, np.array([0.0, -1.0, 0.0]), 100)
     hs.extend(far, np.array([30.0, 0.0, 1.85]), 10.0)
     assert far.height_source == "observed" and far.height_m == 4.5  # roof edge seen below the FOV top
+
+
+@pytest.mark.parametrize("fov_deg, low_seen", [((-30.0, 10.0), False), ((-15.0, 15.0), True)])
+def test_a_roof_edge_seen_is_told_from_a_top_cut_off_by_the_field_of_view(fov_deg, low_seen):
+    """The sensor at (30, 0, 1.85): a 50 m facade at y = +10 (its top above every beam) and a
+    4.4 m wall at y = -12, its top 12 deg up: above a +10 deg sensor's top beam (cut off, its
+    height unknown), below a +15 deg sensor's (the beams pass over it: roof edge seen). The
+    field of view is read off the frame's own returns; the old fixed 10 deg limit (minus 2)
+    took the +15 deg sensor's low wall for a cut-off building and raised it to the default."""
+    from pgnss_graph.perception.frontend import top_beam_elevation
+    from pgnss_graph.perception.surfaces import transform_walls
+
+    low = Footprint(np.array([[0.0, -40.0], [60.0, -40.0], [60.0, -12.0], [0.0, -12.0]]), 0.0, 4.4)
+    bmesh, _ = extrude([NORTH, low])
+    pts = _scan(TriangleMesh.merge([ground_plane(-300, 300, -300, 300), bmesh]), n_beams=16, fov_deg=fov_deg)
+    assert np.degrees(top_beam_elevation(pts)) == pytest.approx(fov_deg[1], abs=0.1)
+    fw = detect_walls(pts, SegmentationConfig(), SurfaceConfig())
+    assert np.degrees(fw.top_beam_el_rad) == pytest.approx(fov_deg[1], abs=0.1)
+
+    def at(y):
+        return [w for w in fw.walls if abs(w.normal[1]) > 0.99 and abs(0.5 * (w.p0[1] + w.p1[1]) - y) < 0.3]
+
+    tall, short = at(10.0), at(-12.0)
+    assert tall and short
+    assert not any(w.roof_seen for w in tall) and all(w.roof_seen == low_seen for w in short)
+    # with no city model: a cut-off wall takes the default height, a seen one its observed top
+    hs = HeightSource(default_height_m=40.0)
+    sensor = np.array([30.0, 0.0, 1.85])
+    tall, short = transform_walls(tall, np.eye(3), sensor), transform_walls(short, np.eye(3), sensor)
+    for w in tall + short:
+        hs.extend(w, sensor, 10.0)
+    assert all(w.height_source == "default" and w.height_m == 40.0 for w in tall)
+    for w in short:
+        if low_seen:
+            assert w.height_source == "observed" and 3.8 < w.height_m <= 4.4  # a beam below the roof
+        else:
+            assert w.height_source == "default" and w.height_m == 40.0
+
+
+def test_top_beam_ignores_a_few_spurious_returns():
+    from pgnss_graph.perception.frontend import top_beam_elevation
+
+    rng = np.random.default_rng(1)
+    el = np.deg2rad(rng.choice(np.arange(-15.0, 15.1, 2.0), 20000))
+    az = rng.uniform(0, 2 * np.pi, el.size)
+    r = rng.uniform(5, 50, el.size)
+    pts = np.column_stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)])
+    pts[:5, 2] = 30.0  # five returns far above the top beam (a bird, rain)
+    assert np.degrees(top_beam_elevation(pts)) == pytest.approx(15.0, abs=1e-6)
+
+
+def test_an_unmapped_cut_off_wall_keeps_its_observed_top_where_the_map_covers_the_place():
+    """A wall no footprint edge explains (a tree crown, a vehicle) with its top cut off: the
+    observed top where the city model covers the place, the default height where it does not
+    (or with ``unmapped_observed`` off); a mapped wall takes the map's height either way."""
+    from pgnss_graph.perception.surfaces import Wall
+
+    fp = Footprint(np.array([[0.0, 10.0], [60.0, 10.0], [60.0, 40.0], [0.0, 40.0]]), 0.0, 87.0, "tall")
+    nrm = np.array([0.0, -1.0, 0.0])
+
+    def wall(y, x0=5.0, x1=12.0):
+        return Wall(np.array([x0, y]), np.array([x1, y]), 0.5, 6.5, nrm, 60, roof_seen=False)
+
+    sensor = np.array([8.0, 0.0, 1.85])
+    for on, source, h in ((True, "unmapped", 6.5), (False, "default", 40.0)):
+        hs = HeightSource([fp], default_height_m=40.0, unmapped_observed=on)
+        crown = wall(-3.0)  # 13 m in front of the mapped facade, 2 m beside the car
+        hs.extend(crown, sensor, 10.0)
+        assert (crown.height_source, crown.height_m) == (source, h)
+        facade = wall(10.4)
+        hs.extend(facade, sensor, 10.0)
+        assert (facade.height_source, facade.height_m) == ("city model", 87.0)
+        far = wall(-3.0, 300.0, 307.0)  # no footprint within 50 m: the map says nothing there
+        hs.extend(far, sensor, 10.0)
+        assert (far.height_source, far.height_m) == ("default", 40.0)
+
+
+def test_a_frame_that_sees_the_roof_edge_replaces_the_default_height():
+    from pgnss_graph.perception.surfaces import Wall, WallMap
+
+    nrm = np.array([0.0, -1.0, 0.0])
+    m = WallMap(SurfaceConfig())
+    first = Wall(np.array([0.0, 10.0]), np.array([8.0, 10.0]), 0.0, 5.0, nrm, 50, height_m=40.0,
+                 height_source="default", roof_seen=False)
+    m.add([first], 1.0)
+    later = Wall(np.array([4.0, 10.1]), np.array([14.0, 10.1]), 0.0, 7.2, nrm, 50, height_m=7.2,
+                 height_source="observed", roof_seen=True)
+    m.add([later], 2.0)
+    assert len(m.walls) == 1
+    w = m.walls[0]
+    assert (w.height_source, w.height_m, w.hits) == ("observed", 7.2, 2)
+    # a closer frame, its top cut off again, does not undo it
+    m.add([Wall(np.array([2.0, 10.0]), np.array([9.0, 10.0]), 0.0, 4.0, nrm, 50, height_m=40.0,
+                height_source="default", roof_seen=False)], 3.0)
+    assert (m.walls[0].height_source, m.walls[0].height_m) == ("observed", 7.2)
 
 
 @pytest.mark.realdata
