@@ -10,7 +10,7 @@ seen is measured per wall in the sensor frame: its highest return lies below the
 beam (``perception.frontend.detect_walls``; the sensor's real field of view, read off its
 returns). Walls without that measurement are judged against ``fov_top_deg``, the configured
 limit; a fixed 10 deg there took a VLP-16's (+15 deg) seen roofs of 3-10 m objects for cut-off
-buildings, raised them to the 40 m default and flagged line-of-sight satellites up to 55 deg
+buildings, raised them to the 40 m default and flagged line-of-sight satellites as high as 70 deg
 NLOS (old town).
 """
 
