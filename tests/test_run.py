@@ -154,11 +154,11 @@ def test_main_job_on_the_built_in_scenario(main_job):
     metrics, out = main_job
     m = metrics["methods"]
     assert m["fgo_batch"]["availability"] == 1.0
-    assert m["fgo_batch"]["h_mean_m"] <= 0.6 * m["wls"]["h_mean_m"]  # measured 1.84 vs 13.43
-    assert m["fgo_fixed_lag"]["h_mean_m"] <= 1.25 * m["fgo_batch"]["h_mean_m"]  # measured 1.05x
+    assert m["fgo_batch"]["h_mean_m"] <= 0.6 * m["wls"]["h_mean_m"]  # measured 1.79 vs 13.43
+    assert m["fgo_fixed_lag"]["h_mean_m"] <= 1.25 * m["fgo_batch"]["h_mean_m"]  # measured 1.01x
     nlos = metrics["nlos"]
     assert nlos["precision"] >= 0.85 and nlos["recall"] >= 0.70  # measured 0.88 / 0.98
-    assert m["wls_nc"]["h_mean_m"] < m["wls"]["h_mean_m"]  # measured 0.79x (issue bound 0.65x: below)
+    assert m["wls_nc"]["h_mean_m"] < m["wls"]["h_mean_m"]  # measured 0.73x (issue bound 0.65x: below)
     assert m["wls_nc"]["availability"] >= m["wls"]["availability"] - 0.01
     # fusion, causal: lag-smoothed <= 1.2 m, zero-delay <= 1.6 m mean and p95 <= 3 m, no start-up
     # outlier over 10 m (measured 0.58; 0.70 / 1.75 / max 2.41)
@@ -188,8 +188,8 @@ def test_main_job_on_the_built_in_scenario(main_job):
 # Bounds of earlier issues set against the wave-1 simulator, whose NLOS paths were the ones the
 # corrections assume (issue 14): against the received-power generator they are missed.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="missed since issue 14: the LiDAR corrections gain 2 % "
-                   "(fgo_batch 1.84 m, without them fgo_batch_raw 1.88 m; 1.69 m before the GNSS noise scale; "
+@pytest.mark.xfail(strict=True, reason="missed since issue 14: the LiDAR corrections gain 5 % "
+                   "(fgo_batch 1.79 m, without them fgo_batch_raw 1.88 m; 1.69 m before the GNSS noise scale; "
                    "bound 0.6x, 0.38x with wave-1 physics)")
 def test_main_job_perception_corrections_gain_as_issued(main_job):
     m = main_job[0]["methods"]
@@ -197,7 +197,7 @@ def test_main_job_perception_corrections_gain_as_issued(main_job):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="missed since issue 14: wls_nc 0.76x wls (10.23 vs 13.43 m; bound 0.65x, "
+@pytest.mark.xfail(strict=True, reason="missed since issue 14: wls_nc 0.73x wls (9.75 vs 13.43 m; bound 0.65x, "
                    "0.51x with wave-1 physics)")
 def test_main_job_wls_nc_gain_as_issued(main_job):
     m = main_job[0]["methods"]
