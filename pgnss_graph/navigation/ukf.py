@@ -88,6 +88,7 @@ class UkfNavigator:
                        "rejected": 0, "excluded": 0, "resets": 0, "odometry_rejected": 0}
         self.nis: dict[str, list[float]] = {"odometry": [], "city_model": [], "imu_orientation": [], "gnss": []}
         self.init_info: dict = {}
+        self._odo_refused_run = 0  # odometry intervals in a row the filter's prediction refused
         self._inconsistent = 0  # start-up fixes refused (inconsistent with their own pseudoranges)
         self.odometry_gate = OdometryGate(front.fusion.odometry_gate, front.fusion.odometry.degenerate_below)
         from ..estimators.gnss_graph import GnssGraphBuilder
@@ -214,8 +215,9 @@ class UkfNavigator:
         before = copy.deepcopy(self.ukf) if odo is not None else None
         odo_info = None
         if odo is not None:
+            locked_out = s.odometry_lockout_after is not None and self._odo_refused_run >= s.odometry_lockout_after
             odo_info = self.ukf.update_odometry(odo.T_prev_curr, odo.covariance_6x6,
-                                                gate_probability=s.gate_probability)
+                                                gate_probability=None if locked_out else s.gate_probability)
             self._note(odo_info, "odometry")
         dec, ep, pm, le, d_ep_fr, lost = self._front_end(ep0, k)
         verdict = None
@@ -228,8 +230,10 @@ class UkfNavigator:
                 k, odo.degeneracy, odo_info.nis, thr, f"inconsistent with the filter's prediction: NIS "
                 f"{odo_info.nis:.1f} > {thr:.1f} (6 dof)", odo.free_frames)
             self.counts["odometry_rejected"] += 1
+            self._odo_refused_run += 1
             rel = None
         elif before is not None:
+            self._odo_refused_run = 0
             verdict = self._test_odometry(k, before, ep, odo)
             if not verdict.accepted:
                 # bridged by the IMU / motion model: the epoch again from the prediction, with

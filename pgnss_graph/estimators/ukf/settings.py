@@ -86,6 +86,15 @@ class UkfSettings(BaseModel):
     beta: float = Field(2.0, ge=0)
     kappa: float = 0.0
     gate_probability: Optional[float] = Field(0.9999, gt=0, lt=1, description="None: no gating")
+    # after this many odometry intervals in a row refused because the filter's own prediction
+    # contradicts them, the next is applied ungated (None: never). A wrong registration is an
+    # outlier among good ones; a prediction that contradicts every interval is the filter's own
+    # error, and refusing the intervals locks it out of what would correct it (family_midtown,
+    # consumer IMU: 69 of 76 refused from the start, the UKF 52 m off, 130 m at its worst). 3:
+    # one more than the longest run of refusals on the calibration canyons (2; there the rule
+    # never acts). Measured: midtown 51.96 -> 2.27 m; the calibration canyons, the built-in
+    # canyon, the open area and the other six family members unchanged.
+    odometry_lockout_after: Optional[int] = Field(3, ge=1)
     max_exclusions: int = Field(3, ge=0, description="GNSS satellites excluded per epoch, at most")
 
     def with_imu_grade(self, grade: str) -> "UkfSettings":
