@@ -49,6 +49,7 @@ class HeightSource:
         self._a = np.vstack(e0) if e0 else np.zeros((0, 2))
         self._b = np.vstack(e1) if e1 else np.zeros((0, 2))
         self._h = np.concatenate(h) if h else np.zeros(0)
+        self._mid = 0.5 * (self._a + self._b)  # edge midpoints, for the coverage test
         self._ids = np.array(ids)
 
     def extend(self, w: Wall, sensor_enu_m: np.ndarray, fov_top_deg: float) -> None:
@@ -73,7 +74,7 @@ class HeightSource:
         if self._a.size == 0:
             return False
         mid = 0.5 * (w.p0 + w.p1)
-        return bool(np.min(np.linalg.norm(0.5 * (self._a + self._b) - mid, axis=1)) < self.coverage_radius_m)
+        return bool(np.min(np.linalg.norm(self._mid - mid, axis=1)) < self.coverage_radius_m)
 
     def _from_map(self, w: Wall) -> float | None:
         if self._a.size == 0:
