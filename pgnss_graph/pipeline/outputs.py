@@ -101,7 +101,7 @@ class RunOutputs:
         self.plots_dir = out / "plots"
         self.match_errors: dict = {}
         self.matched: dict[str, MatchedErrors] = {}
-        self._truth_nlos = None
+        self._signal_truth = None
 
     def write(self) -> tuple[dict[str, ErrorStats], dict]:
         st, data, out = self.st, self.data, self.out
@@ -210,13 +210,19 @@ class RunOutputs:
         return out
 
     # -- NLOS -----------------------------------------------------------------------------------
-    def truth_nlos(self):
+    def signal_truth(self):
+        """The simulator's per-signal truth matched to the rover records (read once), or None."""
         d = self.data
-        if self._truth_nlos is None and d.satellites_csv is not None and Path(d.satellites_csv).exists():
-            from ..evaluation.nlos_metrics import truth_labels
+        if self._signal_truth is None and d.satellites_csv is not None and Path(d.satellites_csv).exists():
+            from ..analysis.signal_truth import signal_truth
 
-            self._truth_nlos = truth_labels(d.satellites_csv, self.st.gnss().rover)
-        return self._truth_nlos
+            self._signal_truth = signal_truth(d.satellites_csv, self.st.gnss().rover)
+        return self._signal_truth
+
+    def truth_nlos(self):
+        """(n_records,) the true NLOS labels (``evaluation.nlos_metrics.truth_labels``), or None."""
+        sig = self.signal_truth()
+        return None if sig is None else sig.nlos
 
     def _nlos(self, matched) -> tuple[dict | None, dict]:
         """NLOS scores of the ``fgo_fixed_lag`` navigator's decisions against the simulator's
@@ -263,14 +269,12 @@ class RunOutputs:
         ``wls_nc``'s decisions with each correction replaced by the simulator's true excess path.
         Whether ``wls_nc``'s bound can be met at all there: where the first is no better than
         ``wls``, no exclusion rule can meet it."""
-        from ..analysis.signal_truth import signal_truth
-
         st, d = self.st, self.data
         restore = self.cfg.perception.wls_nc_restore
         out = {}
         var = np.where(truth_nlos & pr.evaluated, np.inf, 0.0)
         out[NLOS_ORACLES[0]] = st.snapshot_decided(NLOS_ORACLES[0], np.zeros(var.size), var, restore)
-        sig = signal_truth(d.satellites_csv, st.gnss().rover)
+        sig = self.signal_truth()
         corr = pr.action == "corrected"
         excess = np.where(corr, np.nan_to_num(sig.excess_m), pr.excess_m)
         out[NLOS_ORACLES[1]] = st.snapshot_decided(NLOS_ORACLES[1], excess, pr.extra_var_m2, restore)
