@@ -35,6 +35,30 @@ def cache_dir() -> Path:
     return Path(os.environ.get("PGNSS_CACHE_DIR", Path.home() / ".cache" / "pgnss_graph"))
 
 
+#: the package's parts whose code shapes a simulated data set (the simulator and what it imports
+#: from the package; not the estimators, which read it)
+SIMULATOR_SOURCES = ("sim", "citymodel", "gnss", "sensors", "datasets", "frames.py", "io/solution_files.py")
+
+
+def code_digest(parts: tuple[str, ...]) -> str:
+    """Digest of the package's source files under ``parts`` (paths relative to the package: a
+    folder's ``.py`` files, recursively, or one file). A cache keyed by it is not reused after
+    the code that wrote it changed, although the version number did not."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for part in parts:
+        q = root / part
+        for f in sorted(q.rglob("*.py")) if q.is_dir() else [q]:
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def simulation_key(scenario_yaml: str) -> str:
+    """Cache key of a simulated data set: the resolved scenario, the version and the simulator's code."""
+    return hashlib.sha256((scenario_yaml + __version__ + code_digest(SIMULATOR_SOURCES)).encode()).hexdigest()[:12]
+
+
 @dataclass
 class Dataset:
     """Everything a run reads.
@@ -114,12 +138,13 @@ class Dataset:
 
 
 def simulated_dataset(scenario_path: Path, progress: Progress) -> Path:
-    """The scenario's data set, simulated once and reused (keyed by the resolved scenario)."""
+    """The scenario's data set, simulated once and reused (keyed by the resolved scenario and the
+    simulator's code: :func:`simulation_key`)."""
     from ..sim.scenario import load_scenario, scenario_to_yaml
     from ..sim.simulate import remove_stale_partials, simulate
 
     sc = load_scenario(scenario_path)
-    key = hashlib.sha256((scenario_to_yaml(sc) + __version__).encode()).hexdigest()[:12]
+    key = simulation_key(scenario_to_yaml(sc))
     d = cache_dir() / "sim" / f"{sc.name}-{key}"
     if (d / "summary.json").exists():
         log.info("reusing the simulated data set in %s", d)
@@ -277,4 +302,5 @@ def _is_file_folder(p: Path) -> bool:
     return p.is_dir() and (any(p.glob("*.bin")) or any(p.glob("*.pcd")))
 
 
-__all__ = ["Dataset", "load_dataset", "simulated_dataset", "read_city_model", "cache_dir"]
+__all__ = ["Dataset", "load_dataset", "simulated_dataset", "read_city_model", "cache_dir", "code_digest",
+           "simulation_key"]

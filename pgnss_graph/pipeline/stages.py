@@ -52,7 +52,7 @@ from ..navigation.settings import NavigatorSettings
 from ..navigation.sources import GnssInputs, gnss_inputs, replay
 from ..navigation.ukf import UkfNavigator
 from ..trajectory import Trajectory
-from .dataset import Dataset, Progress, cache_dir
+from .dataset import Dataset, Progress, cache_dir, code_digest
 
 log = logging.getLogger("pgnss_graph.run")
 
@@ -196,7 +196,7 @@ class Stages:
         key = hashlib.sha256((stamp + f.odometry.model_dump_json() + f.features.model_dump_json()
                               + d.lidar_topic + str(d.lidar_rate_hz) + repr(d.T_body_lidar.tolist())
                               + hashlib.sha256(np.round(t_ep, 3).tobytes()).hexdigest()
-                              + __version__ + _source_digest()).encode()).hexdigest()[:16]
+                              + __version__ + code_digest(LIDAR_SOURCES)).encode()).hexdigest()[:16]
         path = cache_dir() / "lidar" / f"{key}.pkl"
         if path.exists():
             try:
@@ -423,17 +423,9 @@ class Stages:
         return solve_batch([e.epoch for e in g.events], gs, d.frame, d.lever_arm_m, g.systems, "fgo_batch_raw")
 
 
-def _source_digest() -> str:
-    """Digest of the code whose output the LiDAR cache holds (a changed feature extractor must
-    not reuse features computed by the old one)."""
-    from ..lidar import budget, degeneracy, features, odometry
-    from ..navigation import lidar
-    from ..perception import frontend, segmentation, surfaces
-
-    h = hashlib.sha256()
-    for mod in (budget, degeneracy, features, odometry, lidar, frontend, segmentation, surfaces):
-        h.update(Path(mod.__file__).read_bytes())
-    return h.hexdigest()[:16]
+#: the code whose output the LiDAR cache holds (a changed feature extractor or plane fit must not
+#: reuse what the old one computed)
+LIDAR_SOURCES = ("lidar", "perception", "navigation/lidar.py", "navigation/events.py", "navigation/sources.py")
 
 
 __all__ = ["Stages", "snapshot_trajectory"]
