@@ -545,3 +545,28 @@ def test_comparison_figures(problem):
     assert len(fig.axes[0].get_lines()) == 2 and fig.axes[0].get_yscale() == "symlog"
     fig = A.plot_error_cdf(errs)
     assert len(fig.axes[0].get_lines()) == 2 and fig.axes[0].get_xscale() == "log"
+
+
+@pytest.mark.parametrize("reason, key", [
+    ("fitness 0.21 < 0.35", "fitness"),
+    ("structure share 0.12 < 0.3 (points above the ground on modelled walls)", "structure share"),
+    ("inlier RMSE 0.81 m > 0.6 x the 1.0 m correspondence distance", "inlier RMSE"),
+    ("jump 3.2 m from the guess > 2.0 m", "jump"),
+    ("26 features match the model (< 30)", "features match the model"),  # was '26'
+    ("features leave a direction unconstrained (sigma 4.1 m > 3 m)", "features leave a direction unconstrained"),
+    ("ICP returned a non-finite pose", "ICP returned a non-finite pose"),
+    ("", "rejected"),
+])
+def test_rejection_reasons_are_counted_by_their_words_not_their_numbers(reason, key):
+    from pgnss_graph.analysis.comparison import reason_key
+
+    assert reason_key(reason) == key
+
+
+def test_rejection_reasons_merge_the_same_rule_at_different_numbers():
+    from types import SimpleNamespace
+
+    pri = [SimpleNamespace(ok=False, reason=r) for r in ("26 features match the model (< 30)",
+                                                          "12 features match the model (< 30)", "fitness 0.2 < 0.35")]
+    assert A.rejection_reasons(pri + [SimpleNamespace(ok=True, reason="")]) == {
+        "features match the model": 2, "fitness": 1}

@@ -113,19 +113,30 @@ def paired_table(pairs: Sequence[tuple[str, str, str, dict]]) -> str:
                            "a H p95 (m)", "b H p95 (m)", "a better at"], rows)
 
 
+def reason_key(reason: str) -> str:
+    """A rejection reason without its numbers: its words up to the first number, comparison or
+    bracket after a word, leading numbers skipped ('fitness 0.21 < 0.35' -> 'fitness'; '26 features
+    match the model (< 30)' -> 'features match the model')."""
+    words: list[str] = []
+    for raw in reason.split():
+        w = raw.strip("(),;")
+        if any(c.isdigit() for c in w) or w in ("<", ">", "<=", ">=") or raw.startswith("("):
+            if words:
+                break
+            continue
+        if w:
+            words.append(w)
+    return " ".join(words) or "rejected"
+
+
 def rejection_reasons(priors) -> dict[str, int]:
-    """Counts of rejected city-model matches (``PriorMatch`` with ``ok`` False) by the words of
-    their reason before its first number ('fitness 0.21 < 0.35' -> 'fitness'), most common first."""
+    """Counts of rejected city-model matches (``PriorMatch`` with ``ok`` False) by their reason
+    without its numbers (:func:`reason_key`), most common first."""
     out: dict[str, int] = {}
     for pm in priors:
         if pm.ok:
             continue
-        words = []
-        for w in pm.reason.split():
-            if any(c.isdigit() for c in w):
-                break
-            words.append(w.strip("(,"))
-        key = " ".join(words) or "rejected"
+        key = reason_key(pm.reason)
         out[key] = out.get(key, 0) + 1
     return dict(sorted(out.items(), key=lambda x: -x[1]))
 
@@ -138,4 +149,4 @@ def match_counts(records) -> dict:
 
 
 __all__ = ["method_errors", "latency_summary", "kind_of", "latency_table", "method_metrics", "paired_comparison",
-           "paired_table", "rejection_reasons", "match_counts"]
+           "paired_table", "reason_key", "rejection_reasons", "match_counts"]

@@ -394,6 +394,8 @@ class RunOutputs:
         secs = [r.prior.seconds for r in nav.records if r.prior is not None]
         if secs:
             block["matching"]["seconds_per_match"] = round(float(np.mean(secs)), 4)
+        from ..analysis.comparison import rejection_reasons
+
         priors_by = {"fusion_fixed_lag": {r.k: r.prior for r in nav.records if r.prior is not None}}
         if "fusion_batch" in st.navigators:
             priors_by["fusion_batch"] = st.navigators["fusion_batch"].priors
@@ -415,7 +417,7 @@ class RunOutputs:
                     block["odometry"].update(odometry_errors(rels, tb, R))
                 for name, pri in priors_by.items():
                     ent = {"n_attempted": len(pri), "n_accepted": int(sum(pm.ok for pm in pri.values())),
-                           "rejected": _reasons(pri)}
+                           "rejected": rejection_reasons(pri.values())}
                     if tb is not None:
                         me = match_errors(pri, r.t_gps_s, tb)
                         errs[name] = me
@@ -525,22 +527,6 @@ def _odometry_gate_block(nav, ukf) -> dict:
                              "degenerate_intervals": int(sum(v.degenerate for v in nav.odometry_gate.verdicts)),
                              "degenerate_below": nav.odometry_gate.degenerate_below}
     return out
-
-
-def _reasons(priors: dict) -> dict[str, int]:
-    """Counts of rejected matches by the first words of their reason."""
-    out: dict[str, int] = {}
-    for pm in priors.values():
-        if not pm.ok:
-            # the reason up to its first number: 'fitness 0.21 < 0.35' -> 'fitness'
-            words = []
-            for w in pm.reason.split():
-                if any(c.isdigit() for c in w):
-                    break
-                words.append(w.strip("(,"))
-            key = " ".join(words) or pm.reason.split(" ")[0] or "rejected"
-            out[key] = out.get(key, 0) + 1
-    return dict(sorted(out.items(), key=lambda x: -x[1]))
 
 
 __all__ = ["RunOutputs", "ONLINE", "OFFLINE", "ORACLE", "check_run_folder", "prepare_run_folder", "is_run_folder"]
