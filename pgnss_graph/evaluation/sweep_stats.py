@@ -202,6 +202,20 @@ def summarise(rows: list[dict], pairings: list[tuple[str, str]] = (), level: flo
     return {"level": level, "means": means, "pairs": pairs}
 
 
+#: the scenario name of the rows :func:`pool_scenarios` adds
+POOLED = "all scenarios (pooled)"
+
+
+def pool_scenarios(rows: list[dict]) -> list[dict]:
+    """The rows again as samples of one population (a scenario family: each city one sample).
+
+    Returns the rows of every scenario with ``scenario`` set to :data:`POOLED` and ``seed`` to
+    ``'<scenario>:<seed>'``, to be summarised beside the per-scenario rows: means and paired
+    comparisons across every (scenario, seed) data set, the cities paired by themselves.
+    """
+    return [{**r, "scenario": POOLED, "seed": f"{r['scenario']}:{r['seed']}"} for r in rows]
+
+
 def parse_side(side: str) -> tuple[str, str | None]:
     """A pairing side: ``'trajectory'`` (in each variant) or ``'trajectory [variant]'`` (that
     variant's, e.g. ``'fgo_fixed_lag [graph.lag_s=5]'``): (trajectory, variant or None)."""
@@ -248,4 +262,4 @@ def _ci_dict(c: MeanCi) -> dict:
 
 
 __all__ = ["COMMON", "METRICS", "WILCOXON_MIN_N", "MeanCi", "mean_ci", "PairedComparison", "paired_comparison",
-           "summarise", "parse_side"]
+           "summarise", "parse_side", "POOLED", "pool_scenarios"]

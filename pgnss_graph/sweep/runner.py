@@ -39,7 +39,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ConfigError, OutputError, PgnssError
-from ..evaluation.sweep_stats import summarise
+from ..evaluation.sweep_stats import pool_scenarios, summarise
 from ..io.solution_files import atomic_write, check_writable_folder, read_epoch_errors, write_json
 from .spec import Cell, SweepSpec, expand_cells
 
@@ -289,7 +289,8 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, scheduler: str 
             _run_cells(client, todo, out, runner, rows, failed, cells, spec, progress)
     table = _table(cells, rows)
     _write_table(out / "cells.csv", table)
-    summary = summarise(table, spec.pairings, spec.level, epoch_errors=EpochErrors(out))
+    rows_for_stats = table + pool_scenarios(table) if spec.pool_scenarios else table
+    summary = summarise(rows_for_stats, spec.pairings, spec.level, epoch_errors=EpochErrors(out))
     from .report import write_summary
 
     write_summary(out, spec, summary, table, failed)

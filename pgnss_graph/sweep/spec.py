@@ -60,6 +60,10 @@ class SweepSpec(BaseModel):
     plots : per-cell run plots (off by default: they cost seconds a cell and the sweep's summary
         has its own figure)
     level : confidence level of the intervals (0.95: 95 %)
+    pool_scenarios : the scenarios are samples of one population (a scenario family, each city
+        one sample): besides each scenario's own means over its seeds, the report gives means and
+        paired comparisons over every (scenario, seed) data set
+        (:func:`pgnss_graph.evaluation.sweep_stats.pool_scenarios`)
     """
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -73,6 +77,7 @@ class SweepSpec(BaseModel):
     pairings: list[tuple[str, str]] = Field(default_factory=list)
     plots: bool = False
     level: float = Field(0.95, gt=0, lt=1)
+    pool_scenarios: bool = False
 
     @field_validator("seeds")
     @classmethod

@@ -119,6 +119,26 @@ def test_summarise_means_and_pairs_within_and_across_variants():
     assert c["n"] == 3 and c["won"] == 3 and c["diff"]["mean"] == pytest.approx(np.mean([-1.0, -1.4, -1.1]))
 
 
+def test_pooled_scenarios_pair_each_city_with_itself():
+    from pgnss_graph.evaluation.sweep_stats import POOLED, pool_scenarios, summarise
+
+    # three cities, one seed each (the same seed number: the pool must not merge them)
+    vals = {"arctic": (0.2, 0.3), "midtown": (1.0, 2.3), "supertall": (3.4, 4.9)}
+    rows = [{"scenario": sc, "variant": "", "seed": 7, "trajectory": t, "status": "ok", "h_mean_m": v,
+             "h_p95_m": 2 * v, "availability": 1.0}
+            for sc, (a, b) in vals.items() for t, v in (("fusion", a), ("ukf", b))]
+    s = summarise(rows + pool_scenarios(rows), [("fusion", "ukf")])
+    per_city = [p for p in s["pairs"] if p["scenario"] != POOLED]
+    assert len(per_city) == 3 and all(p["h_mean_m"]["n"] == 1 for p in per_city)
+    pooled = next(p for p in s["pairs"] if p["scenario"] == POOLED)["h_mean_m"]
+    d = [a - b for a, b in vals.values()]
+    assert pooled["n"] == 3 and pooled["won"] == 3 and pooled["diff"]["mean"] == pytest.approx(np.mean(d))
+    m = next(e for e in s["means"] if (e["scenario"], e["trajectory"]) == (POOLED, "ukf"))
+    assert m["n_seeds"] == 3 and m["h_mean_m"]["mean"] == pytest.approx(np.mean([0.3, 2.3, 4.9]))
+    assert m["h_mean_m"]["median"] == pytest.approx(2.3)
+    assert {r["scenario"] for r in rows} == set(vals)  # the cell rows themselves are untouched
+
+
 def test_pairs_on_common_epochs_leave_out_the_epochs_one_side_lacks():
     """A filter that starts late is compared with the graph on the epochs both have: per seed,
     each side's mean over those (explicit arrays here), paired as any other metric."""

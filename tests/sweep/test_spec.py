@@ -109,6 +109,21 @@ def test_the_shipped_sweeps_expand(tmp_path):
         assert all(n in traj for n in names), spec.pairings
 
 
+def test_the_family_sweep_is_the_seven_members_on_their_own_seeds(tmp_path):
+    from pgnss_graph.sim.scenario import CONFIG_DIR
+
+    spec, where = load_sweep("sweep_family")
+    cells = expand_cells(spec, tmp_path / "family", str(where))
+    members = sorted(p.stem for p in CONFIG_DIR.glob("run_family_*.yaml"))
+    assert sorted({c.scenario for c in cells}) == members and len(members) == 7
+    assert len(cells) == 7 * len(spec.methods) and spec.pool_scenarios
+    for c in cells:  # each member's own seed, not one seed for all
+        own = load_scenario(CONFIG_DIR / f"{c.scenario.removeprefix('run_')}.yaml").seed
+        assert yaml.safe_load(c.scenario_yaml)["seed"] == own
+    traj = {t for m in spec.methods for t in trajectories_of(m)}
+    assert all(parse_side(x)[0] in traj for pair in spec.pairings for x in pair)
+
+
 def test_a_pairing_no_method_writes_is_refused(tmp_path):
     p = tmp_path / "s.yaml"
     p.write_text("name: s\nscenarios: [run_short_test.yaml]\nseeds: [1]\nmethods: [wls, ukf]\n"
