@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..evaluation.sweep_stats import COMMON, METRICS
+from ..evaluation.sweep_stats import COMMON, METRICS, POOLED
 from ..io.solution_files import atomic_write, write_json
 from .spec import SweepSpec
 
@@ -36,8 +36,11 @@ def summary_markdown(spec: SweepSpec, summary: dict, table: list[dict], failed: 
     for e in summary["means"]:
         by_group.setdefault((e["scenario"], e["variant"]), []).append(e)
     for (sc, var), es in by_group.items():
-        lines += [f"## {sc} [{var}]", "",
-                  "| trajectory | seeds | mean error (m) | median (m) | p95 (m) | availability (%) |",
+        lines += [f"## {sc} [{var}]", ""]
+        if sc == POOLED:
+            lines += ["Every (scenario, seed) data set one sample (`pool_scenarios`): 'seeds' counts the "
+                      "data sets, and a pair is the same city's two figures.", ""]
+        lines += ["| trajectory | seeds | mean error (m) | median (m) | p95 (m) | availability (%) |",
                   "|---|---:|---:|---:|---:|---:|"]
         for e in sorted(es, key=lambda e: e["trajectory"]):
             lines.append(f"| {e['trajectory']} | {e['n_seeds']} | {_ci(e['h_mean_m'])} | "

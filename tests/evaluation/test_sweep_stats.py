@@ -168,3 +168,19 @@ def test_pairs_on_common_epochs_leave_out_the_epochs_one_side_lacks():
     assert COMMON not in summarise(rows, [("graph", "filter")])["pairs"][0]
     none = summarise(rows, [("graph", "filter")], epoch_errors=lambda r: None)
     assert COMMON not in none["pairs"][0]
+
+
+def test_the_report_says_what_a_pooled_sample_is():
+    from pgnss_graph.evaluation.sweep_stats import POOLED, pool_scenarios, summarise
+    from pgnss_graph.sweep.report import summary_markdown
+    from pgnss_graph.sweep.spec import SweepSpec
+
+    rows = [{"scenario": sc, "variant": "default", "seed": 1, "method": t, "trajectory": t, "status": "ok",
+             "h_mean_m": v, "h_p95_m": 2 * v, "availability": 1.0}
+            for sc, (a, b) in {"a": (0.2, 0.3), "b": (1.0, 2.3)}.items() for t, v in (("fusion_batch", a), ("ukf", b))]
+    spec = SweepSpec(scenarios=["a.yaml", "b.yaml"], methods=["fusion_batch", "ukf"], pool_scenarios=True,
+                     pairings=[("fusion_batch", "ukf")])
+    md = summary_markdown(spec, summarise(rows + pool_scenarios(rows), spec.pairings), rows, {})
+    pooled = md[md.index(f"## {POOLED} [default]"):]
+    assert "one sample (`pool_scenarios`)" in pooled and "| ukf | 2 | 1.30 ± " in pooled
+    assert "| fusion_batch − ukf | h_mean_m | 2 | -0.70 ± " in pooled
