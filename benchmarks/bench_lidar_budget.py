@@ -22,9 +22,9 @@ benchmark used before gave the odometry at half its cost over the drive.
 
 The baseline, measured in the same run, is the run without any decimation; ratios are against
 it. The configurations take turns frame by frame (a shared machine's speed drifts during a run);
-the price is that each finds the caches holding the others' maps and points (the odometry of the
-three-row run is ~25 % dearer than the same configuration alone). ``--rows 2`` runs one
-configuration alone, as the navigator runs it.
+each then finds the caches holding the others' maps and points, which was not measured to cost
+(the last row's odometry: 50.1 ms in the three-row run, 54.6 ms alone, runs minutes apart).
+``--rows 2`` runs one configuration alone, as the navigator runs it.
 
 Usage:  OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_lidar_budget.py [--scenario NAME] [--seconds S]
             [--frames N] [--perception-every K] [--match-every K] [--rows 0 1 2]
