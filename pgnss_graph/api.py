@@ -172,9 +172,12 @@ def solve_batch(nav: Navigator, passes: int | None = None, redecide: bool = True
                    rematch=fusion if rematch is None else rematch)
 
 
-def evaluate(estimate: Trajectory, truth: Trajectory, max_dt_s: float | None = None) -> ErrorStats:
-    """Errors of a trajectory against ground truth (horizontal/vertical mean, RMS, p95, ...)."""
-    return _evaluate(estimate, truth, max_dt_s)
+def evaluate(estimate: Trajectory, truth: Trajectory, max_dt_s: float | None = None,
+             fixes_only: bool = False) -> ErrorStats:
+    """Errors of a trajectory against ground truth (horizontal/vertical mean, RMS, p95, ...).
+    ``fixes_only=True`` counts as a run's ``metrics.json`` does: the states a navigator predicted
+    through an outage (no measurement) count as no solution."""
+    return _evaluate(estimate, truth, max_dt_s, fixes_only)
 
 
 def run(config: str | Path | RunConfig | None = None, out_dir: str | Path = "runs/run", progress=None):

@@ -9,6 +9,11 @@ of evaluation epochs with an available solution, so estimates that drop epochs (
 
 Errors are in the local ENU frame of the true point: horizontal = hypot(east, north),
 vertical = |up|.
+
+A run's figures (``metrics.json``, the README's tables) are those of the GNSS fixes: a state a
+navigator predicted through an outage (status ``predicted``, no measurement) counts as no
+solution there and is summarised on its own (:func:`fixes_of`; ``evaluate(..., fixes_only=True)``
+gives the run's figure).
 """
 
 from __future__ import annotations
@@ -152,9 +157,20 @@ def error_stats(m: MatchedErrors) -> ErrorStats:
         n_available=int(m.available.sum()))
 
 
-def evaluate(estimate: Trajectory, truth: Trajectory, max_dt_s: float | None = None) -> ErrorStats:
-    """Match and summarise in one call."""
-    return error_stats(match(estimate, truth, max_dt_s))
+def fixes_of(tr: Trajectory, predicted: bool = False) -> Trajectory:
+    """``tr`` with the states predicted through an outage (status ``predicted``) marked
+    unavailable; ``predicted=True``: the other way round, only those (a shallow copy)."""
+    import dataclasses
+
+    pred = tr.status_words() == "predicted"
+    return dataclasses.replace(tr, available=np.asarray(tr.available, bool) & (pred if predicted else ~pred))
+
+
+def evaluate(estimate: Trajectory, truth: Trajectory, max_dt_s: float | None = None,
+             fixes_only: bool = False) -> ErrorStats:
+    """Match and summarise in one call; ``fixes_only``: as a run's ``metrics.json`` counts, with
+    the states predicted through an outage counted as no solution (module docstring)."""
+    return error_stats(match(fixes_of(estimate) if fixes_only else estimate, truth, max_dt_s))
 
 
 def epoch_error_table(matched: dict[str, MatchedErrors]) -> tuple[np.ndarray, list[str], np.ndarray]:

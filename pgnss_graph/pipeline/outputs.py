@@ -14,7 +14,7 @@ import yaml
 
 from .. import __version__
 from ..errors import OutputError
-from ..evaluation.metrics import ErrorStats, MatchedErrors, epoch_error_table, error_stats, match
+from ..evaluation.metrics import ErrorStats, MatchedErrors, epoch_error_table, error_stats, fixes_of, match
 from ..io.solution_files import check_writable_folder, write_epoch_errors, write_json
 from ..methods import NLOS_ORACLES
 from ..navigation.nlos import decisions_per_record
@@ -83,13 +83,6 @@ def _round(v) -> float | None:
     return None if v is None or not np.isfinite(v) else round(float(v), 4)
 
 
-def _without(tr, drop: np.ndarray):
-    """``tr`` with the rows ``drop`` marked unavailable (a shallow copy)."""
-    import dataclasses
-
-    return dataclasses.replace(tr, available=np.asarray(tr.available, bool) & ~drop)
-
-
 class RunOutputs:
     """Writes a run folder from the stages' results."""
 
@@ -132,7 +125,7 @@ class RunOutputs:
                 # outage (no measurement) are reported on their own, so availability stays
                 # comparable with a snapshot solver and with RTKLIB
                 predicted = r.status_words() == "predicted"
-                mm = match(_without(r, predicted), data.truth)
+                mm = match(fixes_of(r), data.truth)
                 s = error_stats(mm)
                 stats[name], matched[name] = s, mm
                 entry.update({k: _round(getattr(s, k)) for k in (
@@ -140,7 +133,7 @@ class RunOutputs:
                     "availability")})
                 entry["n_epochs"] = s.n_epochs
                 if predicted.any():
-                    sp = error_stats(match(_without(r, ~predicted), data.truth))
+                    sp = error_stats(match(fixes_of(r, predicted=True), data.truth))
                     entry["predicted"] = {"n": int(predicted.sum()), "h_mean_m": _round(sp.h_mean_m),
                                           "h_max_m": _round(sp.h_max_m)}
             else:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pgnss_graph.evaluation.metrics import evaluate, match
+from pgnss_graph.evaluation.metrics import evaluate, fixes_of, match
 from pgnss_graph.evaluation.trajectory_io import Trajectory, read_trajectory, static_point
 from pgnss_graph.errors import InputFileError
 from pgnss_graph.frames import EnuFrame, geodetic_to_ecef
@@ -40,6 +40,24 @@ def test_missing_and_unavailable_epochs_count_against_availability():
     s = evaluate(est, tr)
     assert s.n_epochs == 100 and s.n_available == 75 - 5
     assert s.availability == pytest.approx(0.70)
+
+
+def test_fixes_only_counts_predicted_states_as_no_solution():
+    """A run's figure (metrics.json) leaves out the states predicted through an outage; the
+    public evaluate gives it with fixes_only=True (pg.ukf's 4.62 m against the run's 4.87 m on
+    family_supertall was this difference)."""
+    tr = _truth()
+    err = np.where(np.arange(100) < 90, 1.0, 11.0)  # the last ten: predicted, 11 m off
+    enu = FRAME.to_enu(tr.pos_ecef_m) + np.stack([err, np.zeros(100), np.zeros(100)], axis=1)
+    status = np.where(np.arange(100) < 90, "fix", "predicted").astype(object)
+    est = Trajectory(tr.t_gps_s.copy(), FRAME.to_ecef(enu), np.ones(100, bool), status=status)
+    every, fixes = evaluate(est, tr), evaluate(est, tr, fixes_only=True)
+    assert every.h_mean_m == pytest.approx(2.0, abs=1e-6) and every.availability == 1.0
+    assert fixes.h_mean_m == pytest.approx(1.0, abs=1e-6) and fixes.n_available == 90
+    assert fixes.availability == pytest.approx(0.9)
+    pred = evaluate(fixes_of(est, predicted=True), tr)
+    assert pred.n_available == 10 and pred.h_mean_m == pytest.approx(11.0, abs=1e-6)
+    assert np.asarray(est.available).all()  # a copy: the input keeps its states
 
 
 def test_truth_is_interpolated_to_the_estimate_time():
