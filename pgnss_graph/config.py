@@ -280,6 +280,14 @@ class NavigatorOptions(_Model):
     epochs have one redundant signal: its lock came 20 s later, ``fusion_batch`` 0.77 -> 1.51 m).
     ``search_consistency_probability``: also the chi-square test of that epoch's signals at their
     own fix (``gnss.consistency``, as the UKF's start; None: not tested; 0.99 did as 2 did).
+    ``hold_until_match_s``: until its first accepted city-model match, a fusion navigator's
+    fixed-lag window reaches back to its first state (at most this long, s; 0: off), so the
+    match reaches the start through the odometry before those states leave; the fixed-lag
+    smoothed estimates of those states come that much later, the zero-delay output barely
+    changes. Found on ``family_supertall`` (a test city: its first match at 27 s, its first
+    seven states 37-60 m off when they left a 20 s window with the GNSS alone), chosen on the
+    calibration canyons: ``fusion_fixed_lag`` 0.56 -> 0.56 m (first match at 14 s) and 0.64 ->
+    0.52 m (26 s), zero-delay unchanged, latency p95 not longer.
     """
 
     init_sigma_h_m: float = Field(20.0, gt=0)
@@ -288,6 +296,7 @@ class NavigatorOptions(_Model):
     lost_after: int = Field(5, ge=1)
     search_min_redundancy: int = Field(1, ge=0)
     search_consistency_probability: Optional[float] = Field(None, gt=0, lt=1)
+    hold_until_match_s: float = Field(60.0, ge=0)
     ahrs_attitude: bool = True
     covariance: bool = True
     bridge_gaps: bool = True

@@ -3,10 +3,11 @@
 ``FixedLagEstimator.process(epoch)`` takes the next GNSS epoch (in time order, optionally with
 extra factors for that epoch: LiDAR odometry, city-model priors, IMU), updates the smoother and
 returns the current estimate of that epoch: what a live system would output at once. Each state
-keeps being refined while it is in the window; its estimate when it leaves (``lag_s`` later) is
-the fixed-lag smoothed one. ``pgnss run`` reports that as ``fgo_fixed_lag`` and the zero-delay
-output as ``fgo_fixed_lag_filter``. ``pgnss run``
-replays a data set through this same object. Keys older than ``lag_s`` are marginalised by
+keeps being refined while it is in the window; its estimate when it leaves (``lag_s`` later, or
+later when the caller holds the window: ``process(window_s=...)``) is the fixed-lag smoothed
+one. ``pgnss run`` reports that as ``fgo_fixed_lag`` and the zero-delay output as
+``fgo_fixed_lag_filter``. ``pgnss run`` replays a data set through this same object. Keys older
+than the window are marginalised by
 GTSAM's ``IncrementalFixedLagSmoother``; clock keys get their own relinearisation thresholds
 (their values are seconds, far below the default threshold).
 """
@@ -64,6 +65,7 @@ class FixedLagEstimator:
         # QR unless told otherwise (``Factorization``: Cholesky fails on the clocks' conditioning)
         params.setFactorization("CHOLESKY" if settings.factorization == Factorization.CHOLESKY else "QR")
         self.smoother = gtsam.IncrementalFixedLagSmoother(settings.lag_s, params)
+        self._lag_s = float(settings.lag_s)  # the window of the last update (process(window_s=...))
         self.k = -1
         self.last: EpochEstimate | None = None
         self._last_t: float | None = None
@@ -94,13 +96,19 @@ class FixedLagEstimator:
         return g, jump
 
     def process(self, ep: GnssEpoch, extra: gtsam.NonlinearFactorGraph | None = None,
-                pose_guess: gtsam.Pose3 | None = None) -> EpochEstimate:
+                pose_guess: gtsam.Pose3 | None = None, window_s: float | None = None) -> EpochEstimate:
         """Add the next epoch; returns the smoother's estimate of it after the update.
 
         ``pose_guess`` replaces the constant-velocity prediction of the new pose (for example the
-        last pose composed with the LiDAR odometry)."""
+        last pose composed with the LiDAR odometry). ``window_s``: this update's window when
+        longer than ``lag_s`` (states within it of the newest stay; a navigator holding its
+        states until its first absolute match, ``NavigatorOptions.hold_until_match_s``)."""
         t0 = time.perf_counter()
         b = self.builder
+        lag = self.s.lag_s if window_s is None else max(float(window_s), self.s.lag_s)
+        if lag != self._lag_s:
+            self.smoother.setSmootherLag(lag)
+            self._lag_s = lag
         self.k += 1
         k = self.k
         graph = gtsam.NonlinearFactorGraph()
@@ -120,7 +128,7 @@ class FixedLagEstimator:
                 guess.pose = pose_guess
             graph.push_back(b.motion_factors(k - 1, k, dt, self._last_t, outage=ep.n == 0))
             values.insert(b.motion_values(k - 1))
-            if self._clock_chain and self._clock_chain[0][1] <= ep.t_s - self.s.lag_s:
+            if self._clock_chain and self._clock_chain[0][1] <= ep.t_s - lag:
                 self._clock_chain = self._clock_chain[-1:]  # its first state leaves the window now
             if jump:
                 graph.push_back(b.clock_anchor_factors(k, guess))
@@ -137,7 +145,7 @@ class FixedLagEstimator:
         if extra is not None:
             graph.push_back(extra)
         stamps = {key: ep.t_s for key in values.keys()}
-        if k > 0 and self._last_t <= ep.t_s - self.s.lag_s:
+        if k > 0 and self._last_t <= ep.t_s - lag:
             # an interval longer than the window (an outage not bridged by predicted states): the
             # previous state must stay until this one joins it, or iSAM2 drops the keys the new
             # motion and Doppler factors need

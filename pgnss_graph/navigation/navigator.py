@@ -227,6 +227,12 @@ class Navigator:
             self._record(EpochRecord(k, None, ep, None, None, None, None, None, None))
             return [out]
         j = est.k + 1  # the state this epoch becomes
+        # until the first accepted match the window reaches back to the first state
+        # (NavigatorOptions.hold_until_match_s); decided before this epoch's match, so that the
+        # match's own update still reaches the held states before they leave
+        window_s = None
+        if self.matcher is not None and self._last_prior < 0 and self.s.hold_until_match_s > 0 and est.history:
+            window_s = min(ep.t_s - est.history[0].t_s + 1.0, self.s.hold_until_match_s)
         # 1. prediction
         rel, odo_pose, P_pred = None, None, None
         if started:
@@ -294,7 +300,8 @@ class Navigator:
         front_s = time.perf_counter() - t_start
         self.front_end_s.append(front_s)
         # 3. the smoother
-        e = est.process(used, graph, pose_guess=guess if (started or dec.shadow is not None) else None)
+        e = est.process(used, graph, pose_guess=guess if (started or dec.shadow is not None) else None,
+                        window_s=window_s)
         e = dataclasses.replace(e, latency_s=e.latency_s + front_s)
         est.history[-1] = e
         self._state_k[j] = k

@@ -131,3 +131,46 @@ def test_epoch_grid_rejects_repeated_tags():
 
     with pytest.raises(ValueError, match="repeated or out-of-order"):
         EpochGrid().map(np.full(3, 2300), np.array([1.0, 2.0, 2.0]))
+
+
+def _late_prior_run(hold_window_s, with_prior, n=16, lag_s=5.0):
+    """Stream ``n`` epochs with a 5 s window; at the last epoch a strong position prior 3 m east
+    of that state's estimate (a city-model match, late). ``hold_window_s``: the window of every
+    update before the prior's (None: the lag). Returns state 0's final smoothed position and the
+    estimator."""
+    import gtsam
+
+    from pgnss_graph.factors import keys as K
+
+    s = SETTINGS.model_copy(update={"lag_s": lag_s})
+    eps, _ = make_epochs(n=n, sigma=0.5, seed=4)
+    est = FixedLagEstimator(s, FRAME, LEVER, ["G", "C"])
+    for k, ep in enumerate(eps):
+        extra = None
+        if k == n - 1 and with_prior:
+            p = est.predict_pose(1.0)
+            shifted = gtsam.Pose3(p.rotation(), gtsam.Point3(*(np.asarray(p.translation()) + [3.0, 0.0, 0.0])))
+            extra = gtsam.NonlinearFactorGraph()
+            extra.add(gtsam.PriorFactorPose3(K.X(k), shifted, gtsam.noiseModel.Diagonal.Sigmas(
+                np.r_[np.full(3, 1e-3), np.full(3, 0.05)])))
+        est.process(ep, extra, window_s=hold_window_s)
+    # one more epoch with the ordinary window: the held states leave now
+    more, _ = make_epochs(n=n + 1, sigma=0.5, seed=4)
+    est.process(more[-1])
+    return np.asarray(est.smoothed[0].pose.translation()), est
+
+
+def test_a_held_window_lets_a_late_match_reach_the_first_states():
+    """process(window_s=...) keeps states past lag_s (the navigator's hold until its first
+    match): a prior at the 16th epoch moves state 0's smoothed estimate; with the plain 5 s
+    window state 0 had left and the prior cannot move it. Once the window is back to lag_s the
+    held states leave."""
+    free, est_free = _late_prior_run(None, with_prior=True)
+    alone, _ = _late_prior_run(None, with_prior=False)
+    held, est_held = _late_prior_run(100.0, with_prior=True)
+    held_alone, _ = _late_prior_run(100.0, with_prior=False)
+    assert np.allclose(free, alone, atol=1e-9)  # left before the prior: untouched by it
+    assert np.linalg.norm(held - held_alone) > 0.05  # held: the prior reached it
+    # after the last update (window back to 5 s) only the last ~5 s of states remain
+    assert [j for j, _ in est_held._window] == [j for j, _ in est_free._window]
+    assert 0 not in [j for j, _ in est_held._window]

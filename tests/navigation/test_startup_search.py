@@ -128,3 +128,38 @@ def test_seed_25_locks_on_the_right_street(tmp_path):
     err = np.array(err)
     assert err[first] < 2.0
     assert np.median(err[first:]) < 1.5 and np.percentile(err[first:], 95) < 3.0
+
+
+
+def _run_lag(hold_s: float, lag_s: float = 5.0):
+    """The fusion navigator on the short drive, streamed: (navigator, every estimate in the order
+    put out)."""
+    ds = pg.load_dataset(pg.config_path("run_short_test.yaml"))
+    s = pg.navigator_settings(ds, "fusion")
+    s = s.model_copy(update={"init_sigma_h_m": 20.0, "hold_until_match_s": hold_s,
+                             "graph": s.graph.model_copy(update={"lag_s": lag_s})})
+    lid = ds.recorded_lidar()
+    nav = pg.navigator(ds, "fusion", settings=s, lidar=lid)
+    out = [e for ev in ds.recorded_events(lid) for e in nav.push(ev)] + nav.finish()
+    return nav, out
+
+
+def _smoothed_out_before_the_first_match(nav, out) -> tuple[int, int]:
+    """(first accepted match's epoch, smoothed estimates put out up to and including its epoch)."""
+    first = next(r.k for r in nav.records if r.prior is not None and r.prior.ok)
+    i = next(n for n, e in enumerate(out) if e.k == first and not e.smoothed)
+    return first, sum(e.smoothed for e in out[:i + 1])
+
+
+def test_the_window_holds_until_the_first_match():
+    """navigator.hold_until_match_s: before its first accepted match a fusion navigator lets no
+    state leave its window (so the match reaches them); with 0, states leave lag_s after
+    their epoch as always. The first match itself comes at the same epoch."""
+    (held, out_h), (plain, out_p) = _run_lag(60.0), _run_lag(0.0)
+    (k_h, n_h), (k_p, n_p) = _smoothed_out_before_the_first_match(held, out_h), \
+        _smoothed_out_before_the_first_match(plain, out_p)
+    assert k_h == k_p and k_h > 6, "the short drive's first match comes after the 5 s window"
+    assert n_h == 0 and n_p > 0
+    # afterwards the held states leave, every one once
+    ks = [e.k for e in out_h if e.smoothed]
+    assert len(ks) == len(set(ks)) and set(ks) == {e.k for e in out_h if not e.smoothed}
