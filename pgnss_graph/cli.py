@@ -206,7 +206,7 @@ def run(
 def sweep(
     sweep_file: Path = typer.Argument(..., help="Sweep YAML (scenarios x seeds x overrides x methods), or "
                                       "a built-in name (sweep_seeds, sweep_lag, sweep_like_for_like, "
-                                      "sweep_dd_covariance)."),
+                                      "sweep_dd_covariance, sweep_family)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Sweep folder; rerunning into it skips the "
                                        "finished cells (default: runs/sweep-<name>)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: one "
