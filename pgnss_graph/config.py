@@ -287,7 +287,8 @@ class NavigatorOptions(_Model):
     changes. Found on ``family_supertall`` (a test city: its first match at 27 s, its first
     seven states 37-60 m off when they left a 20 s window with the GNSS alone), chosen on the
     calibration canyons: ``fusion_fixed_lag`` 0.56 -> 0.56 m (first match at 14 s) and 0.64 ->
-    0.52 m (26 s), zero-delay unchanged, latency p95 not longer.
+    0.52 m (26 s), ``fusion_batch`` 0.55 -> 0.55 and 0.52 -> 0.49 m, zero-delay unchanged,
+    latency p95 not longer.
     """
 
     init_sigma_h_m: float = Field(20.0, gt=0)
