@@ -22,3 +22,20 @@ def tst_files():
     d = data_path("hk-tst-20190428")
     return {"obs": d / "COM3_190428_124409.obs", "nav": [d / "hksc1180.19n", d / "hksc1180.19b"],
             "truth": d / "groundTruth_TST.csv"}
+
+
+@pytest.fixture
+def fake_simulator(monkeypatch) -> list:
+    """``sim.simulate`` replaced by one that writes an empty data set: the list of folders it
+    was asked for (how many times the cache simulated)."""
+    import pgnss_graph.sim.simulate as sim
+
+    calls: list = []
+
+    def fake_simulate(sc, out, progress):
+        calls.append(out)
+        out.mkdir()
+        (out / "summary.json").write_text("{}")
+
+    monkeypatch.setattr(sim, "simulate", fake_simulate)
+    return calls

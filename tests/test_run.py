@@ -262,10 +262,9 @@ def test_a_reused_run_folder_keeps_nothing_stale_and_no_user_file_is_deleted(tmp
         prepare_run_folder(tmp_path / "f" / "run")
 
 
-def test_stale_partial_simulations_are_removed_when_the_cache_next_runs(tmp_path, monkeypatch):
+def test_stale_partial_simulations_are_removed_when_the_cache_next_runs(tmp_path, monkeypatch, fake_simulator):
     import os
 
-    import pgnss_graph.sim.simulate as sim
     from pgnss_graph.pipeline.dataset import simulated_dataset
 
     monkeypatch.setenv("PGNSS_CACHE_DIR", str(tmp_path / "cache"))
@@ -277,14 +276,7 @@ def test_stale_partial_simulations_are_removed_when_the_cache_next_runs(tmp_path
         (d / "sensors").mkdir(parents=True)
         (d / "rover.obs").write_text("x")
     (cache / ".notes.partial-x").mkdir()  # not ours: no process id
-    calls = []
-
-    def fake_simulate(sc, out, progress):
-        calls.append(out)
-        out.mkdir()
-        (out / "summary.json").write_text("{}")
-
-    monkeypatch.setattr(sim, "simulate", fake_simulate)
+    calls = fake_simulator
     simulated_dataset(CONFIG_DIR / "short_test.yaml", lambda s, f: None)
     assert len(calls) == 1 and not stale.exists() and alive.exists() and (cache / ".notes.partial-x").exists()
 

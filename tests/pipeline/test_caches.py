@@ -42,18 +42,9 @@ def test_the_code_digest_follows_the_named_sources_only(tmp_path, monkeypatch):
     assert dataset.code_digest(LIDAR_SOURCES) != lid0
 
 
-def test_a_simulated_data_set_is_not_reused_after_the_simulator_changed(tmp_path, monkeypatch):
-    import pgnss_graph.sim.simulate as sim
-
+def test_a_simulated_data_set_is_not_reused_after_the_simulator_changed(tmp_path, monkeypatch, fake_simulator):
     monkeypatch.setenv("PGNSS_CACHE_DIR", str(tmp_path / "cache"))
-    calls = []
-
-    def fake_simulate(sc, out, progress):
-        calls.append(out)
-        out.mkdir()
-        (out / "summary.json").write_text("{}")
-
-    monkeypatch.setattr(sim, "simulate", fake_simulate)
+    calls = fake_simulator
     a = dataset.simulated_dataset(CONFIG_DIR / "short_test.yaml", lambda s, f: None)
     assert dataset.simulated_dataset(CONFIG_DIR / "short_test.yaml", lambda s, f: None) == a and len(calls) == 1
     monkeypatch.setattr(dataset, "code_digest", lambda parts: "changed")
