@@ -172,5 +172,11 @@ def test_a_held_window_lets_a_late_match_reach_the_first_states():
     assert np.allclose(free, alone, atol=1e-9)  # left before the prior: untouched by it
     assert np.linalg.norm(held - held_alone) > 0.05  # held: the prior reached it
     # after the last update (window back to 5 s) only the last ~5 s of states remain
-    assert [j for j, _ in est_held._window] == [j for j, _ in est_free._window]
-    assert 0 not in [j for j, _ in est_held._window]
+    from pgnss_graph.factors import keys as K
+
+    def in_window(est):
+        v = est.smoother.calculateEstimate()
+        return [j for j in range(est.k + 1) if v.exists(K.X(j))]
+
+    assert in_window(est_held) == in_window(est_free) and 0 not in in_window(est_held)
+    assert len(in_window(est_free)) < est_free.k + 1
