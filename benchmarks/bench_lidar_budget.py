@@ -3,9 +3,10 @@ the per-frame point budget (``lidar/budget.py``), time and accuracy, on one core
 
 The data set: a scenario of the family (default ``family_supertall``: 64 beams over +-22.5 deg,
 1024 columns), the whole drive (the family member's own data set), or cut to ``--seconds``.
-For each decimation (none; the default point budget of 32,768 points alone; the point budget with
-the default line caps of the wall detection and the feature selection, 32 lines:
-``lidar/budget.py``) the navigator's live LiDAR runs over the same frames:
+For each decimation (none; the point budget of 32,768 points alone; the point budget with the
+line caps of the wall detection and the feature selection, 32 lines; and with the odometry's
+range limit on a thinned frame, 60 m: the default, ``lidar/budget.py``) the navigator's live
+LiDAR runs over the same frames:
 
 - odometry: KISS-ICP (deskewed) and its point-to-plane information, every frame;
 - perception frame: wall detection, features and the match's scan grid of the frame
@@ -24,10 +25,10 @@ The baseline, measured in the same run, is the run without any decimation; ratio
 it. The configurations take turns frame by frame (a shared machine's speed drifts during a run);
 each then finds the caches holding the others' maps and points, which was not measured to cost
 (the last row's odometry: 50.1 ms in the three-row run, 54.6 ms alone, runs minutes apart).
-``--rows 2`` runs one configuration alone, as the navigator runs it.
+``--rows 3`` runs one configuration alone, as the navigator runs it.
 
 Usage:  OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_lidar_budget.py [--scenario NAME] [--seconds S]
-            [--frames N] [--perception-every K] [--match-every K] [--rows 0 1 2]
+            [--frames N] [--perception-every K] [--match-every K] [--rows 0 1 2 3]
 """
 
 from __future__ import annotations
@@ -59,8 +60,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None, help="at most this many frames (default: all)")
     ap.add_argument("--perception-every", type=int, default=3)
     ap.add_argument("--match-every", type=int, default=10, help="one match every K perception frames")
-    ap.add_argument("--rows", type=int, nargs="+", default=[0, 1, 2],
-                    help="which decimations to run (0 none, 1 the point budget, 2 + the line caps); one alone "
+    ap.add_argument("--rows", type=int, nargs="+", default=[0, 1, 2, 3],
+                    help="which decimations to run (0 none, 1 the point budget, 2 + the line caps, 3 + the "
+                         "odometry's range on a thinned frame: the default); one alone "
                          "runs as the navigator does, with no other configuration's maps in the caches")
     a = ap.parse_args()
 
@@ -98,14 +100,17 @@ def main() -> None:
     matcher = CityModelMatcher(ds.footprints, T_bl)
 
     rows = []
-    # (name, point budget, line cap of the walls and the features)
-    configs = (("no decimation (baseline)", None, None), (f"{DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS, None),
-               (f"{DEFAULT_MAX_POINTS} points + 32 lines", DEFAULT_MAX_POINTS, 32))
+    # (name, point budget, line cap of the walls and the features, odometry range on a thinned frame)
+    rng = OdometrySettings().thinned_max_range_m
+    configs = (("no decimation (baseline)", None, None, None),
+               (f"{DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS, None, None),
+               (f"{DEFAULT_MAX_POINTS} points + 32 lines", DEFAULT_MAX_POINTS, 32, None),
+               (f"+ odometry within {rng:g} m", DEFAULT_MAX_POINTS, 32, rng))
     configs = tuple(configs[k] for k in a.rows)
-    lives = [LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget), LidarProducts(walls=True, scan=True),
-                       feature_settings=FeatureSettings(max_lines=lines),
+    lives = [LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget, thinned_max_range_m=odo_range),
+                       LidarProducts(walls=True, scan=True), feature_settings=FeatureSettings(max_lines=lines),
                        perception_configs=(SegmentationConfig(max_lines=lines), SurfaceConfig()))
-             for _, budget, lines in configs]
+             for _, budget, lines, odo_range in configs]
     stats = [{"odo": [], "front": [], "per": [], "match": [], "err": [], "pts": [], "walls": [], "sig": []}
              for _ in configs]
     n_frames = n_points = n_per = 0
@@ -117,7 +122,7 @@ def main() -> None:
         n_frames, n_points = n_frames + 1, n_points + len(ev.frame.points)
         perceive = i % a.perception_every == 0
         n_per += perceive
-        for (_name, budget, _lines), live, st in zip(configs, lives, stats):
+        for (_name, budget, _lines, _range), live, st in zip(configs, lives, stats):
             t1 = time.perf_counter()
             live.on_frame(ev)
             t2 = time.perf_counter()
@@ -146,7 +151,7 @@ def main() -> None:
             print(f"  {i + 1} frames", flush=True)
     print(f"{n_frames} frames of {n_points / max(n_frames, 1):.0f} points; the perception frame on {n_per} "
           f"(every {a.perception_every}), a match on every {a.match_every}th of those")
-    for (name, _budget, _lines), live, st in zip(configs, lives, stats):
+    for (name, _budget, _lines, _range), live, st in zip(configs, lives, stats):
         odo_s, per_s, match_s, match_err, pts = st["odo"], st["per"], st["match"], st["err"], st["pts"]
         walls, sig = np.mean(st["walls"]), (float(np.median(st["sig"])) if st["sig"] else float("nan"))
         # odometry accuracy: consecutive registered frames against the truth

@@ -25,6 +25,14 @@ second line of those columns: walls and their top edges are still seen at 1.4 de
 spacing (as a 32-beam sensor over the same field sees them), from a quarter of the sensor's
 points. The odometry and the match's scan keep every line.
 
+The odometry registers a frame the budget thins on its returns within
+``OdometrySettings.thinned_max_range_m`` (60 m) only: KISS-ICP's cost grows with the voxels the
+frame fills, and a dense sensor's far returns (a 64-beam sensor's +22.5 deg sees towers up to
+its 100 m range) fill many voxels with few points each, where every second column is 0.7 deg,
+1.2 m apart at 100 m, coarser than the 0.75 m voxels of KISS-ICP's map. The wall detection sees
+the whole range; the match's scan and features are the odometry's deskewed points, so they stop
+at the same range.
+
 The budget counts a frame's returns as they come, before the odometry's range limits
 (``OdometrySettings.min_range_m`` / ``max_range_m``). Written here because neither KISS-ICP nor
 Open3D thins by sensor column (their voxel filters do not bound the count).

@@ -70,6 +70,13 @@ class OdometrySettings(BaseModel):
     max_points_per_frame: Optional[int] = Field(
         DEFAULT_MAX_POINTS, ge=1000, description="per-frame budget (lidar/budget.py): a denser frame keeps "
         "every k-th column, every beam; the default is a 32-beam 1024-column frame; null: every point")
+    # A frame the budget thins (a sensor denser than max_points_per_frame) is registered on its
+    # returns within this range (lidar/budget.py). On the 64-beam family_supertall (900 frames,
+    # taking turns with the 100 m range): 44.5 -> 32.9 ms a frame, per-frame error 2.62 -> 2.56 cm,
+    # drift 0.60 -> 0.33 m; on the six real KITTI HDL-64 frames the steps agree within 4.2 %
+    # (100 m: 4.4 %). A frame within the budget keeps max_range_m. None: no such limit.
+    thinned_max_range_m: Optional[float] = Field(
+        60.0, gt=0, description="range limit of the odometry on a frame the per-frame budget thins (m); null: none")
     deskew: bool = True
     # KISS-ICP sums its normal equations in TBB reductions whose order follows the threads'
     # scheduling: the same frames gave poses 1e-13 apart in two processes, and that noise grew
@@ -330,15 +337,25 @@ class KissIcpOdometry:
         self.poses = FramePoses()
         self._seconds: list[float] = []
 
-    def register(self, fr: PointCloudFrame, index: int) -> tuple[np.ndarray, np.ndarray | None] | None:
+    def register(self, fr: PointCloudFrame, index: int,
+                 thinned: bool | None = None) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """``thinned``: whether the per-frame budget has already thinned ``fr`` (a caller that
+        thins before, as the navigator's LiDAR does); None: decided here, by this odometry's own
+        budget."""
         s = self.s
         if index % s.every_nth_frame:
             return None  # decimated by configuration, not a bad frame
+        n_in = len(fr.points)
         fr = thin_frame(fr, s.max_points_per_frame)
+        if thinned is None:
+            thinned = len(fr.points) < n_in
+        max_range_m = s.max_range_m
+        if thinned and s.thinned_max_range_m is not None:
+            max_range_m = min(max_range_m, s.thinned_max_range_m)
         pts = np.asarray(fr.points, float)
         ok = np.isfinite(pts).all(axis=1)
         rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)
-        ok &= (rng >= s.min_range_m) & (rng <= s.max_range_m)
+        ok &= (rng >= s.min_range_m) & (rng <= max_range_m)
         t_stamp = unix_ns_to_gps(fr.stamp_ns)
         if ok.sum() < s.min_points:
             self._skip(f"frame {index} (t={t_stamp:.2f}): {int(ok.sum())} usable points (< {s.min_points}); "

@@ -165,7 +165,7 @@ class LiveLidar(_LidarBase):
         names = fr.fields.dtype.names or ()
         raw_ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
         if self._odo is not None:
-            got = self._odo.register(fr, ev.index)
+            got = self._odo.register(fr, ev.index, thinned=fr is not ev.frame)
             if got is None:
                 return
             deskewed, ring = got

@@ -10,13 +10,16 @@ from pgnss_graph.lidar.budget import (DEFAULT_MAX_POINTS, column_stride, every_k
                                       thin_indices)
 
 
-def _frame(n_beams: int, n_cols: int, ring_field: bool = True, drop_share: float = 0.0) -> PointCloudFrame:
-    """A spinning sensor's frame: a cylinder wall 20 m away, column-major as drivers write it."""
+def _frame(n_beams: int, n_cols: int, ring_field: bool = True, drop_share: float = 0.0,
+           far_above_m: float | None = None) -> PointCloudFrame:
+    """A spinning sensor's frame: a cylinder wall 20 m away, column-major as drivers write it
+    (``far_above_m``: the beams above the horizon see a wall that far instead)."""
     rng = np.random.default_rng(0)
     az = -np.pi + (np.arange(n_cols) + 0.5) * 2 * np.pi / n_cols
     el = np.deg2rad(np.linspace(-22.5, 22.5, n_beams))
     A, E = np.meshgrid(az, el, indexing="ij")  # (cols, beams)
-    pts = np.stack([20 * np.cos(A), 20 * np.sin(A), 20 * np.tan(E)], -1).reshape(-1, 3)
+    R = np.where(E > 0, far_above_m, 20.0) if far_above_m is not None else np.full(A.shape, 20.0)
+    pts = np.stack([R * np.cos(A), R * np.sin(A), R * np.tan(E)], -1).reshape(-1, 3)
     ring = np.broadcast_to(np.arange(n_beams), A.shape).reshape(-1)
     t = np.broadcast_to(np.arange(n_cols)[:, None] * 0.1 / n_cols, A.shape).reshape(-1)
     keep = rng.uniform(size=len(pts)) >= drop_share  # returns lost to the sky
@@ -81,6 +84,40 @@ def test_the_odometry_sees_the_frame_the_walls_see():
     live.on_frame(LidarEvent(0.0, fr, 0))
     _, _, _, raw, deskewed, ring, raw_ring = live._latest
     assert len(raw) == len(deskewed) == len(ring) == len(raw_ring) == len(once.points)
+
+
+def test_the_odometry_of_a_thinned_frame_stops_at_its_range_limit():
+    """A frame the budget thins is registered on its returns within ``thinned_max_range_m``
+    (the beams above the horizon see a wall 80 m away: left out); a frame within the budget keeps
+    the odometry's whole range. Both ways in: the odometry thinning itself, and the live LiDAR
+    thinning before it."""
+    from pgnss_graph.lidar.odometry import KissIcpOdometry, OdometrySettings
+    from pgnss_graph.navigation.events import LidarEvent
+    from pgnss_graph.navigation.lidar import LiveLidar
+
+    s = OdometrySettings()
+    assert s.thinned_max_range_m == 60.0 and s.max_range_m == 100.0
+    for beams, thinned in ((64, True), (32, False)):
+        fr = _frame(beams, 1024, far_above_m=80.0)
+        once = thin_frame(fr, DEFAULT_MAX_POINTS)
+        assert (once is not fr) == thinned
+        rng = np.linalg.norm(once.points, axis=1)
+        near = int(np.count_nonzero(rng < 60.0))
+        assert 0 < near < len(once.points)
+        desk, _ = KissIcpOdometry(s).register(fr, 0)
+        live = LiveLidar(np.eye(4), s)
+        live.on_frame(LidarEvent(0.0, fr, 0))
+        live_desk = live._latest[4]
+        for got in (desk, live_desk):
+            r = np.linalg.norm(got, axis=1)
+            assert len(got) == (near if thinned else len(once.points))
+            assert (r.max() < 60.0) == thinned
+        # the walls still see the whole range
+        assert len(live._latest[3]) == len(once.points)
+    # None: no limit
+    fr = _frame(64, 1024, far_above_m=80.0)
+    desk, _ = KissIcpOdometry(OdometrySettings(thinned_max_range_m=None)).register(fr, 0)
+    assert len(desk) == len(thin_frame(fr, DEFAULT_MAX_POINTS).points)
 
 
 @pytest.mark.parametrize("lines, cap, k", [(16, 32, 1), (32, 32, 1), (48, 32, 1), (64, 32, 2), (65, 32, 2),
