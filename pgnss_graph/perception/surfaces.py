@@ -74,8 +74,8 @@ def walls_in_cluster(c: Cluster, cfg: SurfaceConfig) -> list[Wall]:
     pts = c.points
     out = []
     for _ in range(cfg.max_planes_per_cluster):
-        if len(pts) < cfg.min_inliers:
-            break
+        if len(pts) < cfg.min_inliers or _xy_extent_m(pts) < cfg.min_length_m:
+            break  # too few points, or too short across for any wall (its length lies within the extent)
         plane, idx = ransac_plane(pts, cfg.plane_distance_m, 150)
         if len(idx) < cfg.min_inliers:
             break
@@ -102,6 +102,14 @@ def walls_in_cluster(c: Cluster, cfg: SurfaceConfig) -> list[Wall]:
         top_el = float(np.max(np.arctan2(inl[:, 2], np.hypot(inl[:, 0], inl[:, 1]))))
         out.append(Wall(p0, p1, z_lo, z_hi, nh, len(inl), top_el_rad=top_el))
     return out
+
+
+def _xy_extent_m(pts: np.ndarray) -> float:
+    """Diagonal of the points' axis-aligned horizontal bounding box: no segment through them is
+    longer (a cheap test before a plane fit; the skipped fits would have found no wall, and each
+    fit draws from its own seed, so the others' results do not change)."""
+    lo, hi = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
+    return float(np.hypot(*(hi - lo)))
 
 
 def percentiles_1_99(a: np.ndarray) -> tuple[float, float]:
