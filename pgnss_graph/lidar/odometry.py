@@ -71,7 +71,8 @@ class OdometrySettings(BaseModel):
         DEFAULT_MAX_POINTS, ge=1000, description="per-frame budget (lidar/budget.py): a denser frame keeps "
         "every k-th column, every beam; the default is a 32-beam 1024-column frame; null: every point")
     # A frame the budget thins (a sensor denser than max_points_per_frame) is registered on its
-    # returns within this range (lidar/budget.py). On the 64-beam family_supertall (900 frames,
+    # returns within this range (lidar/budget.py); the deskewed frame the walls, the features and
+    # the match see keeps max_range_m. On the 64-beam family_supertall (900 frames,
     # taking turns with the 100 m range): 44.5 -> 32.9 ms a frame, per-frame error 2.62 -> 2.56 cm,
     # drift 0.60 -> 0.33 m; on the six real KITTI HDL-64 frames the steps agree within 4.2 %
     # (100 m: 4.4 %). A frame within the budget keeps max_range_m. None: no such limit.
@@ -349,17 +350,20 @@ class KissIcpOdometry:
         fr = thin_frame(fr, s.max_points_per_frame)
         if thinned is None:
             thinned = len(fr.points) < n_in
-        max_range_m = s.max_range_m
+        # the registration's range (a thinned frame: thinned_max_range_m); the deskewed frame
+        # returned, which the walls' heights, the features and the match's scan use, keeps max_range_m
+        reg_range_m = s.max_range_m
         if thinned and s.thinned_max_range_m is not None:
-            max_range_m = min(max_range_m, s.thinned_max_range_m)
+            reg_range_m = min(reg_range_m, s.thinned_max_range_m)
         pts = np.asarray(fr.points, float)
         ok = np.isfinite(pts).all(axis=1)
         rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)
-        ok &= (rng >= s.min_range_m) & (rng <= max_range_m)
+        ok &= (rng >= s.min_range_m) & (rng <= s.max_range_m)
         t_stamp = unix_ns_to_gps(fr.stamp_ns)
-        if ok.sum() < s.min_points:
-            self._skip(f"frame {index} (t={t_stamp:.2f}): {int(ok.sum())} usable points (< {s.min_points}); "
-                       "not registered")
+        n_reg = int(np.count_nonzero(ok & (rng <= reg_range_m)))
+        if n_reg < s.min_points:
+            self._skip(f"frame {index} (t={t_stamp:.2f}): {n_reg} usable points (< {s.min_points})"
+                       + (f" within {reg_range_m:g} m" if reg_range_m < s.max_range_m else "") + "; not registered")
             return None
         kept = pts[ok]
         if fr.time_s is not None and s.deskew:
@@ -372,12 +376,17 @@ class KissIcpOdometry:
             self._skip(f"frame {index} (t={t_ref:.3f}): time stamp not after the previous frame")
             return None
         t0 = time.perf_counter()
-        deskewed, source = self._icp.register_frame(kept, tt)
+        if reg_range_m < s.max_range_m:
+            deskewed, source, fine = register_within(self._icp, kept, tt, reg_range_m)
+        else:
+            deskewed, source = self._icp.register_frame(kept, tt)
+            fine = None
         info, n_planar = None, -1
         if s.information_sigma_m > 0:
-            from kiss_icp.voxelization import voxel_down_sample
+            if fine is None:
+                from kiss_icp.voxelization import voxel_down_sample
 
-            fine = voxel_down_sample(np.asarray(deskewed, float), 0.5 * self._icp.config.mapping.voxel_size)
+                fine = voxel_down_sample(np.asarray(deskewed, float), 0.5 * self._icp.config.mapping.voxel_size)
             rc = scan_constraint(fine, source, s.normal_neighbours)
             info, n_planar = rc.information_6x6, rc.n_planar
         self._seconds.append(time.perf_counter() - t0)
@@ -390,6 +399,33 @@ class KissIcpOdometry:
     def _skip(self, why: str) -> None:
         self.poses.skipped.append(why)
         log.warning("odometry: %s", why)
+
+
+def register_within(icp, points: np.ndarray, times: np.ndarray,
+                    range_m: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """KISS-ICP's ``register_frame`` (kiss-icp 1.3, step for step) on the deskewed points within
+    ``range_m`` of the sensor (None: all of them, which is ``register_frame`` itself:
+    ``tests/lidar/test_odometry.py`` holds the two to the bit), returning every deskewed point.
+
+    Written here because ``register_frame`` registers on, and returns, the same points: a dense
+    sensor's far returns cost the registration (``OdometrySettings.thinned_max_range_m``) but
+    still show the walls and the towers the city-model match needs. Returns the deskewed frame
+    (n, 3; the input's order, KISS-ICP's own range limits applied), the registration's source
+    points and its map points of this frame (KISS-ICP's ``frame_downsample``), LiDAR frame.
+    """
+    frame = icp.preprocessor.preprocess(points, times, icp.last_delta)
+    near = frame if range_m is None else frame[np.linalg.norm(frame, axis=1) <= range_m]
+    source, frame_downsample = icp.voxelize(near)
+    sigma = icp.adaptive_threshold.get_threshold()
+    initial_guess = icp.last_pose @ icp.last_delta
+    new_pose = icp.registration.align_points_to_map(points=source, voxel_map=icp.local_map,
+                                                    initial_guess=initial_guess,
+                                                    max_correspondance_distance=3 * sigma, kernel=sigma)
+    icp.adaptive_threshold.update_model_deviation(np.linalg.inv(initial_guess) @ new_pose)
+    icp.local_map.update(frame_downsample, new_pose)
+    icp.last_delta = np.linalg.inv(icp.last_pose) @ new_pose
+    icp.last_pose = new_pose
+    return frame, source, frame_downsample
 
 
 def run_kiss_icp(frames: Iterable[PointCloudFrame], settings: OdometrySettings | None = None,

@@ -86,11 +86,12 @@ def test_the_odometry_sees_the_frame_the_walls_see():
     assert len(raw) == len(deskewed) == len(ring) == len(raw_ring) == len(once.points)
 
 
-def test_the_odometry_of_a_thinned_frame_stops_at_its_range_limit():
+def test_the_odometry_of_a_thinned_frame_registers_within_its_range_limit():
     """A frame the budget thins is registered on its returns within ``thinned_max_range_m``
-    (the beams above the horizon see a wall 80 m away: left out); a frame within the budget keeps
-    the odometry's whole range. Both ways in: the odometry thinning itself, and the live LiDAR
-    thinning before it."""
+    (the beams above the horizon see a wall 80 m away: not in KISS-ICP's map), and the deskewed
+    frame it returns for the walls, the features and the match keeps them; a frame within the
+    budget is registered on its whole range. Both ways in: the odometry thinning itself, and
+    the live LiDAR thinning before it."""
     from pgnss_graph.lidar.odometry import KissIcpOdometry, OdometrySettings
     from pgnss_graph.navigation.events import LidarEvent
     from pgnss_graph.navigation.lidar import LiveLidar
@@ -101,23 +102,39 @@ def test_the_odometry_of_a_thinned_frame_stops_at_its_range_limit():
         fr = _frame(beams, 1024, far_above_m=80.0)
         once = thin_frame(fr, DEFAULT_MAX_POINTS)
         assert (once is not fr) == thinned
-        rng = np.linalg.norm(once.points, axis=1)
-        near = int(np.count_nonzero(rng < 60.0))
-        assert 0 < near < len(once.points)
-        desk, _ = KissIcpOdometry(s).register(fr, 0)
+        assert 0 < np.count_nonzero(np.linalg.norm(once.points, axis=1) < 60.0) < len(once.points)
+        odo = KissIcpOdometry(s)
+        desk, _ = odo.register(fr, 0)
         live = LiveLidar(np.eye(4), s)
         live.on_frame(LidarEvent(0.0, fr, 0))
-        live_desk = live._latest[4]
-        for got in (desk, live_desk):
-            r = np.linalg.norm(got, axis=1)
-            assert len(got) == (near if thinned else len(once.points))
-            assert (r.max() < 60.0) == thinned
-        # the walls still see the whole range
-        assert len(live._latest[3]) == len(once.points)
+        for got, icp in ((desk, odo._icp), (live._latest[4], live._odo._icp)):
+            assert len(got) == len(once.points)  # every return in range, deskewed
+            mapped = np.linalg.norm(np.asarray(icp.local_map.point_cloud()), axis=1)
+            assert (mapped.max() < 60.0) == thinned and mapped.min() < 25.0
     # None: no limit
-    fr = _frame(64, 1024, far_above_m=80.0)
-    desk, _ = KissIcpOdometry(OdometrySettings(thinned_max_range_m=None)).register(fr, 0)
-    assert len(desk) == len(thin_frame(fr, DEFAULT_MAX_POINTS).points)
+    odo = KissIcpOdometry(OdometrySettings(thinned_max_range_m=None))
+    odo.register(_frame(64, 1024, far_above_m=80.0), 0)
+    assert np.linalg.norm(np.asarray(odo._icp.local_map.point_cloud()), axis=1).max() > 75.0
+
+
+def test_registering_within_no_range_is_kiss_icps_own_registration():
+    """``register_within`` is KISS-ICP's ``register_frame`` step for step: with no range limit
+    the two give the same poses and points, bit for bit, over a moving sequence (a KISS-ICP
+    release that changes its steps fails here)."""
+    from kiss_icp.kiss_icp import KissICP
+
+    from pgnss_graph.lidar.odometry import KissIcpOdometry, register_within
+
+    a, b = KissIcpOdometry()._icp, KissIcpOdometry()._icp
+    assert isinstance(a, KissICP)
+    base = _frame(32, 1024, far_above_m=45.0)
+    for k in range(4):
+        pts = np.asarray(base.points, float) - [0.4 * k, 0.1 * k, 0.0]
+        t = np.asarray(base.time_s, float)
+        fa, sa = a.register_frame(pts, t)
+        fb, sb, _ = register_within(b, pts, t, None)
+        assert np.array_equal(fa, fb) and np.array_equal(sa, sb) and np.array_equal(a.last_pose, b.last_pose)
+    assert np.linalg.norm(a.last_pose[:3, 3]) > 0.5  # it moved
 
 
 @pytest.mark.parametrize("lines, cap, k", [(16, 32, 1), (32, 32, 1), (48, 32, 1), (64, 32, 2), (65, 32, 2),
