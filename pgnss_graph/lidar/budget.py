@@ -25,13 +25,15 @@ second line of those columns: walls and their top edges are still seen at 1.4 de
 spacing (as a 32-beam sensor over the same field sees them), from a quarter of the sensor's
 points. The odometry and the match's scan keep every line.
 
-The odometry registers a frame the budget thins on its returns within
-``OdometrySettings.thinned_max_range_m`` (60 m) only: KISS-ICP's cost grows with the voxels the
-frame fills, and a dense sensor's far returns (a 64-beam sensor's +22.5 deg sees towers up to
-its 100 m range) fill many voxels with few points each, where every second column is 0.7 deg,
-1.2 m apart at 100 m, coarser than the 0.75 m voxels of KISS-ICP's map. The wall detection sees
-the whole range; the match's scan and features are the odometry's deskewed points, so they stop
-at the same range.
+A thinned frame's kept columns are k bins apart, and far from the sensor that gap is wider than
+KISS-ICP's map voxels: a 128-beam, 1024-column sensor keeps every 3rd of its ~730 bins (sky
+returns lost), 1.5 deg, 1.5 m apart at 58 m. As the vehicle turns, each frame samples a far
+facade in other strips than the map holds, so its far points' nearest map points lie up to half
+a gap beside them. The odometry registers such a frame only out to the range where the gap is
+one voxel (``OdometrySettings.thinned_gap_voxels``; ``kept_column_gap_rad``): a 128-beam frame
+out to ~58 m, a 64-beam one (every 2nd of ~900 bins) out to ~107 m, so within its 100 m range.
+The deskewed frame it returns, which the walls, the features and the match see, keeps the
+whole range.
 
 The budget counts a frame's returns as they come, before the odometry's range limits
 (``OdometrySettings.min_range_m`` / ``max_range_m``). Written here because neither KISS-ICP nor
@@ -71,6 +73,17 @@ def thin_indices(points: np.ndarray, ring: np.ndarray | None, max_points: int | 
     col = np.floor((az + np.pi) / (2 * np.pi) * cols).astype(np.int64)
     keep = np.nonzero(col % k == 0)[0]
     return keep
+
+
+def kept_column_gap_rad(points: np.ndarray, ring: np.ndarray | None, max_points: int | None) -> float | None:
+    """Azimuth (rad) between the columns ``thin_indices`` keeps: k column bins of 2 pi n_beams /
+    n_returns each (None: the frame is kept whole, or has no ring field to tell its columns)."""
+    n = len(points)
+    k = column_stride(n, max_points)
+    if k == 1 or ring is None:
+        return None
+    n_beams = max(int(np.unique(ring).size), 1)
+    return float(k * 2 * np.pi / max(n // n_beams, 1))
 
 
 def line_stride(n_lines: int, max_lines: int | None) -> int:

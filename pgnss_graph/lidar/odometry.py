@@ -28,7 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..datasets.ros_messages import unix_ns_to_gps
 from ..datasets.rosbag_source import PointCloudFrame
-from .budget import DEFAULT_MAX_POINTS, thin_frame
+from .budget import DEFAULT_MAX_POINTS, kept_column_gap_rad, thin_frame
 from .degeneracy import RegistrationConstraint, scan_constraint
 
 log = logging.getLogger("pgnss_graph.lidar")
@@ -70,14 +70,14 @@ class OdometrySettings(BaseModel):
     max_points_per_frame: Optional[int] = Field(
         DEFAULT_MAX_POINTS, ge=1000, description="per-frame budget (lidar/budget.py): a denser frame keeps "
         "every k-th column, every beam; the default is a 32-beam 1024-column frame; null: every point")
-    # A frame the budget thins (a sensor denser than max_points_per_frame) is registered on its
-    # returns within this range (lidar/budget.py); the deskewed frame the walls, the features and
-    # the match see keeps max_range_m. On the 64-beam family_supertall (900 frames,
-    # taking turns with the 100 m range): 44.5 -> 32.9 ms a frame, per-frame error 2.62 -> 2.56 cm,
-    # drift 0.60 -> 0.33 m; on the six real KITTI HDL-64 frames the steps agree within 4.2 %
-    # (100 m: 4.4 %). A frame within the budget keeps max_range_m. None: no such limit.
-    thinned_max_range_m: Optional[float] = Field(
-        60.0, gt=0, description="range limit of the odometry on a frame the per-frame budget thins (m); null: none")
+    # A frame the budget thins is registered only out to the range where its kept columns are
+    # this many map voxels apart (lidar/budget.py): on the 128-beam family_equator (every 3rd
+    # column bin kept) ~58 m, which took its odometry from 84.9 to 51.3 ms a frame (taking turns
+    # over the whole drive); a 64-beam frame's gap reaches one voxel beyond its 100 m range.
+    # None: the whole range.
+    thinned_gap_voxels: Optional[float] = Field(
+        1.0, gt=0, description="a thinned frame is registered out to the range where its kept columns are "
+        "this many KISS-ICP voxels apart (lidar/budget.py); null: the whole range")
     deskew: bool = True
     # KISS-ICP sums its normal equations in TBB reductions whose order follows the threads'
     # scheduling: the same frames gave poses 1e-13 apart in two processes, and that noise grew
@@ -339,22 +339,23 @@ class KissIcpOdometry:
         self._seconds: list[float] = []
 
     def register(self, fr: PointCloudFrame, index: int,
-                 thinned: bool | None = None) -> tuple[np.ndarray, np.ndarray | None] | None:
-        """``thinned``: whether the per-frame budget has already thinned ``fr`` (a caller that
-        thins before, as the navigator's LiDAR does); None: decided here, by this odometry's own
-        budget."""
+                 column_gap_rad: float | None = None) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """``column_gap_rad``: the azimuth between the columns the per-frame budget kept of
+        ``fr``, for a caller that thinned it before (as the navigator's LiDAR does,
+        ``lidar.budget.kept_column_gap_rad``); None: ``fr`` is thinned here by this odometry's
+        own budget, when it is over it."""
         s = self.s
         if index % s.every_nth_frame:
             return None  # decimated by configuration, not a bad frame
-        n_in = len(fr.points)
+        if column_gap_rad is None and s.max_points_per_frame is not None:
+            column_gap_rad = kept_column_gap_rad(np.asarray(fr.points), _ring_of(fr), s.max_points_per_frame)
         fr = thin_frame(fr, s.max_points_per_frame)
-        if thinned is None:
-            thinned = len(fr.points) < n_in
-        # the registration's range (a thinned frame: thinned_max_range_m); the deskewed frame
-        # returned, which the walls' heights, the features and the match's scan use, keeps max_range_m
+        # the registration's range; the deskewed frame returned, which the walls' heights, the
+        # features and the match's scan use, keeps max_range_m
         reg_range_m = s.max_range_m
-        if thinned and s.thinned_max_range_m is not None:
-            reg_range_m = min(reg_range_m, s.thinned_max_range_m)
+        if column_gap_rad is not None and s.thinned_gap_voxels is not None:
+            voxel_m = self._icp.config.mapping.voxel_size
+            reg_range_m = min(reg_range_m, s.thinned_gap_voxels * voxel_m / column_gap_rad)
         pts = np.asarray(fr.points, float)
         ok = np.isfinite(pts).all(axis=1)
         rng = np.linalg.norm(np.where(ok[:, None], pts, 0.0), axis=1)
@@ -399,6 +400,11 @@ class KissIcpOdometry:
     def _skip(self, why: str) -> None:
         self.poses.skipped.append(why)
         log.warning("odometry: %s", why)
+
+
+def _ring_of(fr: PointCloudFrame) -> np.ndarray | None:
+    names = fr.fields.dtype.names or ()
+    return np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
 
 
 def register_within(icp, points: np.ndarray, times: np.ndarray,

@@ -29,7 +29,7 @@ import gtsam
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..lidar.budget import thin_frame
+from ..lidar.budget import kept_column_gap_rad, thin_frame
 from ..lidar.features import FeatureSettings, Features, extract_features
 from ..lidar.odometry import FramePoses, KissIcpOdometry, OdometrySettings, RelativePose, relative_pose
 from .events import LidarEvent
@@ -165,7 +165,11 @@ class LiveLidar(_LidarBase):
         names = fr.fields.dtype.names or ()
         raw_ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
         if self._odo is not None:
-            got = self._odo.register(fr, ev.index, thinned=fr is not ev.frame)
+            gap = None
+            if fr is not ev.frame and raw_ring is not None:
+                gap = kept_column_gap_rad(np.asarray(ev.frame.points), np.asarray(ev.frame.fields["ring"]),
+                                          self.s.max_points_per_frame)
+            got = self._odo.register(fr, ev.index, column_gap_rad=gap)
             if got is None:
                 return
             deskewed, ring = got

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pgnss_graph.datasets.rosbag_source import PointCloudFrame
-from pgnss_graph.lidar.budget import (DEFAULT_MAX_POINTS, column_stride, every_kth_line, line_stride, thin_frame,
-                                      thin_indices)
+from pgnss_graph.lidar.budget import (DEFAULT_MAX_POINTS, column_stride, every_kth_line, kept_column_gap_rad,
+                                      line_stride, thin_frame, thin_indices)
 
 
 def _frame(n_beams: int, n_cols: int, ring_field: bool = True, drop_share: float = 0.0,
@@ -86,22 +86,39 @@ def test_the_odometry_sees_the_frame_the_walls_see():
     assert len(raw) == len(deskewed) == len(ring) == len(raw_ring) == len(once.points)
 
 
-def test_the_odometry_of_a_thinned_frame_registers_within_its_range_limit():
-    """A frame the budget thins is registered on its returns within ``thinned_max_range_m``
-    (the beams above the horizon see a wall 80 m away: not in KISS-ICP's map), and the deskewed
-    frame it returns for the walls, the features and the match keeps them; a frame within the
-    budget is registered on its whole range. Both ways in: the odometry thinning itself, and
-    the live LiDAR thinning before it."""
+@pytest.mark.parametrize("beams, cols, drop, k", [(128, 1024, 0.0, 4), (64, 1024, 0.0, 2), (128, 1024, 0.3, 3),
+                                                  (32, 1024, 0.0, 1)])
+def test_kept_column_gap_is_k_bins_of_the_estimated_columns(beams, cols, drop, k):
+    fr = _frame(beams, cols, drop_share=drop)
+    gap = kept_column_gap_rad(fr.points, np.asarray(fr.fields["ring"]), DEFAULT_MAX_POINTS)
+    if k == 1:
+        assert gap is None
+        return
+    n_bins = len(fr.points) // beams  # 2 pi beams / returns per bin
+    assert column_stride(len(fr.points), DEFAULT_MAX_POINTS) == k
+    assert gap == pytest.approx(k * 2 * np.pi / n_bins, rel=1e-12)
+    if drop == 0.0:  # every return there: the bins are the sensor's columns, and the kept ones that far apart
+        out = thin_frame(fr, DEFAULT_MAX_POINTS)
+        az = np.unique(np.round(np.arctan2(out.points[:, 1], out.points[:, 0]), 9))
+        assert np.median(np.diff(az)) == pytest.approx(gap, rel=1e-6)
+    assert kept_column_gap_rad(fr.points, None, DEFAULT_MAX_POINTS) is None
+
+
+def test_the_odometry_of_a_thinned_frame_registers_out_to_one_voxel_of_column_gap():
+    """A 128-beam frame keeps every 4th column, 1.4 deg apart: 1.5 m voxels at 61 m, so the wall
+    its beams above the horizon see 80 m away stays out of KISS-ICP's map, while the deskewed
+    frame it returns for the walls, the features and the match keeps it. A 64-beam frame's kept
+    columns are one voxel apart at 122 m, beyond the odometry's 100 m: registered on its whole
+    range. Both ways in: the odometry thinning itself, and the live LiDAR thinning before it."""
     from pgnss_graph.lidar.odometry import KissIcpOdometry, OdometrySettings
     from pgnss_graph.navigation.events import LidarEvent
     from pgnss_graph.navigation.lidar import LiveLidar
 
     s = OdometrySettings()
-    assert s.thinned_max_range_m == 60.0 and s.max_range_m == 100.0
-    for beams, thinned in ((64, True), (32, False)):
+    assert s.thinned_gap_voxels == 1.0 and s.voxel_size_m == 1.5 and s.max_range_m == 100.0
+    for beams, limit_m in ((128, 1.5 / (4 * 2 * np.pi / 1024)), (64, None)):
         fr = _frame(beams, 1024, far_above_m=80.0)
         once = thin_frame(fr, DEFAULT_MAX_POINTS)
-        assert (once is not fr) == thinned
         assert 0 < np.count_nonzero(np.linalg.norm(once.points, axis=1) < 60.0) < len(once.points)
         odo = KissIcpOdometry(s)
         desk, _ = odo.register(fr, 0)
@@ -110,10 +127,14 @@ def test_the_odometry_of_a_thinned_frame_registers_within_its_range_limit():
         for got, icp in ((desk, odo._icp), (live._latest[4], live._odo._icp)):
             assert len(got) == len(once.points)  # every return in range, deskewed
             mapped = np.linalg.norm(np.asarray(icp.local_map.point_cloud()), axis=1)
-            assert (mapped.max() < 60.0) == thinned and mapped.min() < 25.0
-    # None: no limit
-    odo = KissIcpOdometry(OdometrySettings(thinned_max_range_m=None))
-    odo.register(_frame(64, 1024, far_above_m=80.0), 0)
+            assert mapped.min() < 25.0
+            if limit_m is None:
+                assert mapped.max() > 75.0
+            else:
+                assert 60.0 < limit_m < 62.0 and mapped.max() < limit_m
+    # None: the whole range
+    odo = KissIcpOdometry(OdometrySettings(thinned_gap_voxels=None))
+    odo.register(_frame(128, 1024, far_above_m=80.0), 0)
     assert np.linalg.norm(np.asarray(odo._icp.local_map.point_cloud()), axis=1).max() > 75.0
 
 
