@@ -5,7 +5,8 @@ The data set: a scenario of the family (default ``family_supertall``: 64 beams o
 1024 columns), the whole drive (the family member's own data set), or cut to ``--seconds``.
 For each decimation (none; the point budget of 32,768 points alone; the point budget with the
 line caps of the wall detection and the feature selection, 32 lines; and with the odometry's
-range limit on a thinned frame, 60 m: the default, ``lidar/budget.py``) the navigator's live
+range on a thinned frame, out to where its kept columns are one voxel apart: the default,
+``lidar/budget.py``) the navigator's live
 LiDAR runs over the same frames:
 
 - odometry: KISS-ICP (deskewed) and its point-to-plane information, every frame;
@@ -100,17 +101,17 @@ def main() -> None:
     matcher = CityModelMatcher(ds.footprints, T_bl)
 
     rows = []
-    # (name, point budget, line cap of the walls and the features, odometry range on a thinned frame)
-    rng = OdometrySettings().thinned_max_range_m
+    # (name, point budget, line cap of the walls and the features, the odometry's range rule on a thinned frame)
+    gap = OdometrySettings().thinned_gap_voxels
     configs = (("no decimation (baseline)", None, None, None),
                (f"{DEFAULT_MAX_POINTS} points", DEFAULT_MAX_POINTS, None, None),
                (f"{DEFAULT_MAX_POINTS} points + 32 lines", DEFAULT_MAX_POINTS, 32, None),
-               (f"+ odometry within {rng:g} m", DEFAULT_MAX_POINTS, 32, rng))
+               (f"+ odometry range ({gap:g} voxel gap)", DEFAULT_MAX_POINTS, 32, gap))
     configs = tuple(configs[k] for k in a.rows)
-    lives = [LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget, thinned_max_range_m=odo_range),
+    lives = [LiveLidar(T_bl, OdometrySettings(max_points_per_frame=budget, thinned_gap_voxels=odo_gap),
                        LidarProducts(walls=True, scan=True), feature_settings=FeatureSettings(max_lines=lines),
                        perception_configs=(SegmentationConfig(max_lines=lines), SurfaceConfig()))
-             for _, budget, lines, odo_range in configs]
+             for _, budget, lines, odo_gap in configs]
     stats = [{"odo": [], "front": [], "per": [], "match": [], "err": [], "pts": [], "walls": [], "sig": []}
              for _ in configs]
     n_frames = n_points = n_per = 0

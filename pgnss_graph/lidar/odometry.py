@@ -72,9 +72,11 @@ class OdometrySettings(BaseModel):
         "every k-th column, every beam; the default is a 32-beam 1024-column frame; null: every point")
     # A frame the budget thins is registered only out to the range where its kept columns are
     # this many map voxels apart (lidar/budget.py): on the 128-beam family_equator (every 3rd
-    # column bin kept) ~58 m, which took its odometry from 84.9 to 51.3 ms a frame (taking turns
-    # over the whole drive); a 64-beam frame's gap reaches one voxel beyond its 100 m range.
-    # None: the whole range.
+    # column bin kept) ~58 m, which took its odometry from 70.6 to 44.0 ms a frame (taking turns
+    # over the whole drive, benchmarks/bench_lidar_budget.py) at a per-frame error of 6.07
+    # against 4.34 cm; a 64-beam frame's gap reaches one voxel beyond its 100 m range. A fixed
+    # 60 m for every thinned frame was tried first: midtown (64 beams, 2 deg up, few far returns
+    # and those hold its yaw) went from 0.96 to 1.82 m in fusion_batch. None: the whole range.
     thinned_gap_voxels: Optional[float] = Field(
         1.0, gt=0, description="a thinned frame is registered out to the range where its kept columns are "
         "this many KISS-ICP voxels apart (lidar/budget.py); null: the whole range")
