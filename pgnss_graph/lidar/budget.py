@@ -106,10 +106,16 @@ def every_kth_line(ring: np.ndarray | None, max_lines: int | None) -> np.ndarray
     return r % k == 0
 
 
+def frame_ring(fr: PointCloudFrame) -> np.ndarray | None:
+    """(n,) the scan line of each return of a frame, from its ``ring`` field (None: no such field,
+    or its fields are not per return)."""
+    names = fr.fields.dtype.names or ()
+    return np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
+
+
 def thin_frame(fr: PointCloudFrame, max_points: int | None) -> PointCloudFrame:
     """The frame within the budget (the same object when it already is)."""
-    names = fr.fields.dtype.names or ()
-    ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
+    ring = frame_ring(fr)
     idx = thin_indices(np.asarray(fr.points, float), ring, max_points)
     if idx is None:
         return fr

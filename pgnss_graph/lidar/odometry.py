@@ -28,7 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..datasets.ros_messages import unix_ns_to_gps
 from ..datasets.rosbag_source import PointCloudFrame
-from .budget import DEFAULT_MAX_POINTS, kept_column_gap_rad, thin_frame
+from .budget import DEFAULT_MAX_POINTS, frame_ring, kept_column_gap_rad, thin_frame
 from .degeneracy import RegistrationConstraint, scan_constraint
 
 log = logging.getLogger("pgnss_graph.lidar")
@@ -350,7 +350,7 @@ class KissIcpOdometry:
         if index % s.every_nth_frame:
             return None  # decimated by configuration, not a bad frame
         if column_gap_rad is None and s.max_points_per_frame is not None:
-            column_gap_rad = kept_column_gap_rad(np.asarray(fr.points), _ring_of(fr), s.max_points_per_frame)
+            column_gap_rad = kept_column_gap_rad(np.asarray(fr.points), frame_ring(fr), s.max_points_per_frame)
         fr = thin_frame(fr, s.max_points_per_frame)
         # the registration's range; the deskewed frame returned, which the walls' heights, the
         # features and the match's scan use, keeps max_range_m
@@ -404,19 +404,14 @@ class KissIcpOdometry:
         log.warning("odometry: %s", why)
 
 
-def _ring_of(fr: PointCloudFrame) -> np.ndarray | None:
-    names = fr.fields.dtype.names or ()
-    return np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
-
-
 def register_within(icp, points: np.ndarray, times: np.ndarray,
                     range_m: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """KISS-ICP's ``register_frame`` (kiss-icp 1.3, step for step) on the deskewed points within
     ``range_m`` of the sensor (None: all of them, which is ``register_frame`` itself:
-    ``tests/lidar/test_odometry.py`` holds the two to the bit), returning every deskewed point.
+    ``tests/lidar/test_budget.py`` holds the two to the bit), returning every deskewed point.
 
-    Written here because ``register_frame`` registers on, and returns, the same points: a dense
-    sensor's far returns cost the registration (``OdometrySettings.thinned_max_range_m``) but
+    Written here because ``register_frame`` registers on, and returns, the same points: a thinned
+    frame's far returns cost the registration (``OdometrySettings.thinned_gap_voxels``) but
     still show the walls and the towers the city-model match needs. Returns the deskewed frame
     (n, 3; the input's order, KISS-ICP's own range limits applied), the registration's source
     points and its map points of this frame (KISS-ICP's ``frame_downsample``), LiDAR frame.

@@ -29,7 +29,7 @@ import gtsam
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from ..lidar.budget import kept_column_gap_rad, thin_frame
+from ..lidar.budget import frame_ring, kept_column_gap_rad, thin_frame
 from ..lidar.features import FeatureSettings, Features, extract_features
 from ..lidar.odometry import FramePoses, KissIcpOdometry, OdometrySettings, RelativePose, relative_pose
 from .events import LidarEvent
@@ -162,12 +162,11 @@ class LiveLidar(_LidarBase):
     def on_frame(self, ev: LidarEvent) -> None:
         # the budget before anything: odometry, walls and the match's scan see the same points
         fr = thin_frame(ev.frame, self.s.max_points_per_frame)
-        names = fr.fields.dtype.names or ()
-        raw_ring = np.asarray(fr.fields["ring"]) if "ring" in names and len(fr.fields) == len(fr.points) else None
+        raw_ring = frame_ring(fr)
         if self._odo is not None:
-            gap = None
-            if fr is not ev.frame and raw_ring is not None:
-                gap = kept_column_gap_rad(np.asarray(ev.frame.points), np.asarray(ev.frame.fields["ring"]),
+            gap = None  # the odometry's range rule needs the kept columns' gap, from the frame as it came
+            if fr is not ev.frame:
+                gap = kept_column_gap_rad(np.asarray(ev.frame.points), frame_ring(ev.frame),
                                           self.s.max_points_per_frame)
             got = self._odo.register(fr, ev.index, column_gap_rad=gap)
             if got is None:
