@@ -395,8 +395,8 @@ class KissIcpOdometry:
         self._seconds.append(time.perf_counter() - t0)
         self.poses.append(t_ref, self._icp.last_pose.copy(), info, n_planar)
         self.poses.seconds_per_frame = float(np.mean(self._seconds))
-        names = fr.fields.dtype.names or ()
-        ring = np.asarray(fr.fields["ring"])[ok] if "ring" in names and len(deskewed) == len(kept) else None
+        ring = frame_ring(fr)
+        ring = ring[ok] if ring is not None and len(deskewed) == len(kept) else None
         return np.asarray(deskewed, np.float32), ring
 
     def _skip(self, why: str) -> None:
